@@ -1,0 +1,155 @@
+"""Backend selection: the one place the library calls ``ti.init``.
+
+Precision is chosen once, here: ``ti.init(default_fp=...)`` makes the Python ``float``
+annotation and every float literal in Taichi scope follow it, so physics code writes
+``float`` and never names ``ti.f32``/``ti.f64``.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import taichi as ti
+
+ARCHS = ("cpu", "cuda", "vulkan", "metal", "gpu")
+PRECISIONS = ("f32", "f64")
+
+_current = None  # the dict returned by init()
+_generation = 0
+
+
+class BackendError(RuntimeError):
+    """Raised when Taichi is (or would be) initialised inconsistently."""
+
+
+def _cache_dir() -> str:
+    base = os.environ.get("TAICHI_MPS_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(Path.home(), ".cache"), "taichi_mps"
+    )
+    path = os.path.join(base, "ticache")
+    os.makedirs(path, exist_ok=True)
+    return path
+
+
+def init(arch: str = "cpu", precision: str = "f64", **ti_kwargs) -> dict:
+    """Initialise Taichi for taichi_mps.
+
+    ``arch`` is one of ``cpu, cuda, vulkan, metal, gpu``; ``precision`` ``f32`` or ``f64``.
+    Extra keyword arguments go to ``ti.init``.  A second call with the same arch and
+    precision is a no-op; a call with different ones raises :class:`BackendError`, because
+    a new ``ti.init`` would silently invalidate every field of every live simulation.
+    Returns a dict describing the backend.
+    """
+    global _current
+    if arch not in ARCHS:
+        raise ValueError(f"arch = {arch!r}: expected one of {', '.join(ARCHS)}")
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision = {precision!r}: expected one of {', '.join(PRECISIONS)}")
+    if _current is not None:
+        if _current["arch"] == arch and _current["precision"] == precision:
+            return dict(_current)
+        raise BackendError(
+            f"taichi_mps is already initialised with arch={_current['arch']}, "
+            f"precision={_current['precision']}; cannot re-initialise with arch={arch}, "
+            f"precision={precision} in the same process"
+        )
+    if _taichi_already_initialised():
+        raise BackendError(
+            "Taichi was initialised outside taichi_mps.init(); call taichi_mps.init() "
+            "instead of ti.init() so that arch and precision are known"
+        )
+    # No network here and none needed: skip Taichi's version check.
+    os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
+    kwargs = dict(
+        arch=getattr(ti, arch),
+        default_fp=ti.f64 if precision == "f64" else ti.f32,
+        default_ip=ti.i32,
+        # Results are compared against exact references: no reassociation or
+        # approximate reciprocals unless the caller asks for them.
+        fast_math=False,
+        offline_cache=True,
+        offline_cache_file_path=_cache_dir(),
+        log_level=ti.WARN,
+    )
+    kwargs.update(ti_kwargs)
+    ti.init(**kwargs)
+    actual = ti.lang.impl.current_cfg().arch
+    _current = {
+        "arch": arch,
+        "precision": precision,
+        "device_arch": str(actual).split(".")[-1],
+        "taichi_version": ".".join(str(v) for v in ti.__version__),
+    }
+    return dict(_current)
+
+
+def _taichi_already_initialised() -> bool:
+    return ti.lang.impl.get_runtime().prog is not None
+
+
+def reset() -> None:
+    """Tear Taichi down so that :func:`init` may choose another arch or precision.
+
+    Every field of every live object becomes invalid: meant for test suites and notebooks
+    that compare precisions in one process, never for use while simulations are alive.
+    """
+    global _current, _generation
+    if _current is not None or _taichi_already_initialised():
+        ti.reset()
+    _current = None
+    _generation += 1
+
+
+def generation() -> int:
+    """Increases at every :func:`reset`; caches of fields key on it."""
+    return _generation
+
+
+def current() -> dict:
+    """The backend chosen by :func:`init`; raises if :func:`init` has not run."""
+    if _current is None:
+        raise BackendError("taichi_mps.init(arch=..., precision=...) must be called first")
+    return dict(_current)
+
+
+def is_initialised() -> bool:
+    return _current is not None
+
+
+def np_real():
+    """The numpy dtype matching the chosen precision."""
+    return np.float64 if current()["precision"] == "f64" else np.float32
+
+
+def eps() -> float:
+    """Machine epsilon of the chosen precision."""
+    return float(np.finfo(np_real()).eps)
+
+
+class FieldOwner:
+    """Owns one ``ti.FieldsBuilder`` tree and destroys it when released.
+
+    Plain ``ti.field`` memory is never returned until ``ti.reset``; every object that
+    allocates fields goes through this so that dropping a simulation frees its memory.
+    """
+
+    def _open_fields(self):
+        self._fb = ti.FieldsBuilder()
+        return self._fb
+
+    def _close_fields(self):
+        self._tree = self._fb.finalize() if not self._fb.empty else None
+        self._prog = ti.lang.impl.get_runtime().prog
+
+    def release(self):
+        tree = getattr(self, "_tree", None)
+        if tree is not None and ti.lang.impl.get_runtime().prog is self._prog:
+            tree.destroy()
+        self._tree = None
+
+    def __del__(self):
+        try:
+            self.release()
+        except Exception:  # interpreter shutdown: the runtime may be gone already
+            pass

@@ -1,0 +1,191 @@
+"""Jacobi-preconditioned conjugate gradients on Taichi fields, matrix-free.
+
+The operator is any data-oriented object with (SPlisHSPlasH-style: a matvec and a diagonal):
+
+* ``op.active[i]`` -- 1 where row i is an unknown, 0 elsewhere (those entries stay 0);
+* ``op.diag[i]``   -- the diagonal of the operator (the Jacobi preconditioner);
+* ``op.apply(x, i)`` -- a ``ti.func`` returning ``(A x)_i`` by a neighbour loop, reading
+  ``x`` only at active rows.
+
+``A`` must be symmetric positive definite on the active rows.
+
+The whole iteration runs on the device: one kernel launch performs ``batch`` CG iterations
+(statically unrolled), the convergence test is made on the device after every iteration,
+and once it passes the remaining iterations of the batch leave the iterate untouched.  The
+host reads a single flag per batch.  Dot products are reduced in fixed chunks whose sums
+are added serially, so a solve gives the same bits run after run whatever the thread
+schedule.  On the CPU backend the cheap O(N) loops (axpys, dot products) run serially:
+measured here, dispatching a parallel task costs more than the work.
+"""
+from dataclasses import dataclass
+
+import taichi as ti
+
+from . import backend
+
+_CHUNK = 256
+
+
+@dataclass
+class SolveInfo:
+    """Outcome of one solve: iterations, final relative residual |b - Ax| / |b|, converged."""
+
+    iterations: int
+    residual: float
+    converged: bool
+
+
+@ti.data_oriented
+class PCG(backend.FieldOwner):
+    """Workspace (r, z, d, q and scalars) for vectors of length ``capacity``."""
+
+    def __init__(self, capacity: int, batch: int = 8):
+        self.capacity = int(capacity)
+        self.batch = int(batch)
+        self.nchunks = (self.capacity + _CHUNK - 1) // _CHUNK
+        self.serial_cheap = backend.current()["device_arch"] in ("x64", "arm64")
+        fb = self._open_fields()
+        self.r = ti.field(float)
+        self.z = ti.field(float)
+        self.d = ti.field(float)
+        self.q = ti.field(float)
+        fb.dense(ti.i, self.capacity).place(self.r, self.z, self.d, self.q)
+        self.part_a = ti.field(float)
+        self.part_b = ti.field(float)
+        self.part_c = ti.field(float)
+        fb.dense(ti.i, self.nchunks).place(self.part_a, self.part_b, self.part_c)
+        self.rz = ti.field(float)
+        self.rr = ti.field(float)
+        self.bb = ti.field(float)
+        self.target = ti.field(float)
+        self.alpha = ti.field(float)
+        self.beta = ti.field(float)
+        self.it = ti.field(ti.i32)
+        self.max_it = ti.field(ti.i32)
+        self.done = ti.field(ti.i32)
+        fb.place(self.rz, self.rr, self.bb, self.target, self.alpha, self.beta, self.it,
+                 self.max_it, self.done)
+        self._close_fields()
+
+    @ti.func
+    def _chunk(self, c):
+        return c * _CHUNK, ti.min((c + 1) * _CHUNK, self.capacity)
+
+    @ti.kernel
+    def _start(self, op: ti.template(), x: ti.template(), b: ti.template(), tol: float, max_it: ti.i32):
+        for c in range(self.nchunks):
+            s_rz = 0.0
+            s_rr = 0.0
+            s_bb = 0.0
+            lo, hi = self._chunk(c)
+            for i in range(lo, hi):
+                ri = 0.0
+                zi = 0.0
+                if op.active[i]:
+                    ri = b[i] - op.apply(x, i)
+                    zi = ri / op.diag[i]
+                    s_bb += b[i] * b[i]
+                self.r[i] = ri
+                self.z[i] = zi
+                self.d[i] = zi
+                s_rz += ri * zi
+                s_rr += ri * ri
+            self.part_a[c] = s_rz
+            self.part_b[c] = s_rr
+            self.part_c[c] = s_bb
+        ti.loop_config(serialize=True)
+        for _ in range(1):
+            a = 0.0
+            r = 0.0
+            bb = 0.0
+            for c in range(self.nchunks):
+                a += self.part_a[c]
+                r += self.part_b[c]
+                bb += self.part_c[c]
+            self.rz[None] = a
+            self.rr[None] = r
+            self.bb[None] = bb
+            self.target[None] = tol * tol * bb
+            self.it[None] = 0
+            self.max_it[None] = max_it
+            self.done[None] = 1 if (r <= tol * tol * bb or max_it <= 0) else 0
+        # inactive rows (Dirichlet, dummy, removed) hold exactly 0
+        for i in range(self.capacity):
+            if not op.active[i]:
+                x[i] = 0.0
+
+    @ti.kernel
+    def _iterate(self, op: ti.template(), x: ti.template()):
+        for _k in ti.static(range(self.batch)):
+            # q = A d and d.q
+            for c in range(self.nchunks):
+                if not self.done[None]:
+                    s = 0.0
+                    lo, hi = self._chunk(c)
+                    for i in range(lo, hi):
+                        qi = 0.0
+                        if op.active[i]:
+                            qi = op.apply(self.d, i)
+                        self.q[i] = qi
+                        s += self.d[i] * qi
+                    self.part_a[c] = s
+            ti.loop_config(serialize=True)
+            for _ in range(1):
+                if not self.done[None]:
+                    dq = 0.0
+                    for c in range(self.nchunks):
+                        dq += self.part_a[c]
+                    self.alpha[None] = self.rz[None] / dq if dq > 0.0 else 0.0
+            # x += alpha d, r -= alpha q, z = M^-1 r, and r.z, r.r
+            ti.loop_config(serialize=self.serial_cheap)
+            for c in range(self.nchunks):
+                if not self.done[None]:
+                    alpha = self.alpha[None]
+                    s_rz = 0.0
+                    s_rr = 0.0
+                    lo, hi = self._chunk(c)
+                    for i in range(lo, hi):
+                        if op.active[i]:
+                            x[i] += alpha * self.d[i]
+                            ri = self.r[i] - alpha * self.q[i]
+                            zi = ri / op.diag[i]
+                            self.r[i] = ri
+                            self.z[i] = zi
+                            s_rz += ri * zi
+                            s_rr += ri * ri
+                    self.part_a[c] = s_rz
+                    self.part_b[c] = s_rr
+            ti.loop_config(serialize=True)
+            for _ in range(1):
+                if not self.done[None]:
+                    a = 0.0
+                    r = 0.0
+                    for c in range(self.nchunks):
+                        a += self.part_a[c]
+                        r += self.part_b[c]
+                    self.beta[None] = a / self.rz[None] if self.rz[None] > 0.0 else 0.0
+                    self.rz[None] = a
+                    self.rr[None] = r
+                    self.it[None] += 1
+                    if r <= self.target[None] or self.it[None] >= self.max_it[None]:
+                        self.done[None] = 1
+            # d = z + beta d (harmless once done: d is not used again)
+            ti.loop_config(serialize=self.serial_cheap)
+            for i in range(self.capacity):
+                self.d[i] = self.z[i] + self.beta[None] * self.d[i]
+
+    def solve(self, op, x, b, tol: float, max_iter: int) -> SolveInfo:
+        """Solve ``A x = b`` on ``op.active`` rows, starting from ``x`` (warm start).
+
+        Stops when ``|r| <= tol |b|`` or after ``max_iter`` iterations.  A zero right-hand
+        side gives ``x = 0``.
+        """
+        self._start(op, x, b, tol, max_iter)
+        bb = float(self.bb[None])
+        if bb == 0.0:
+            x.fill(0)
+            return SolveInfo(0, 0.0, True)
+        while not self.done[None]:
+            self._iterate(op, x)
+        rr = float(self.rr[None])
+        return SolveInfo(int(self.it[None]), (max(rr, 0.0) / bb) ** 0.5, bool(rr <= float(self.target[None])))

@@ -1,0 +1,174 @@
+"""MPS differential operators as ``ti.func``s over the neighbour grid, one per equation.
+
+Notation: ``r_ij = r_j - r_i``, ``w_ij = w(|r_ij|)`` (see :mod:`weights`), ``d`` the dimension,
+``n0`` the lattice number density of the radius used.  Every function takes the grid ``nb``
+(which knows positions and kinds), the particle ``i``, the radius and the neighbour
+``mask`` (kind bits, compile-time), so each caller states exactly which particles take part.
+Equation numbers are those of Iribe & Nakaza (the seed paper).
+"""
+
+import taichi as ti
+
+from .smallmat import inverse_guarded
+from .weights import weight
+
+
+# ---- neighbour-sum bodies (closures over the field and the radius) ----------------------
+def _nd_body(re):
+    @ti.func
+    def body(i, j, rij, r, acc: ti.template()):
+        acc.s += weight(r, re)
+    return body
+
+
+def _count_body():
+    @ti.func
+    def body(i, j, rij, r, acc: ti.template()):
+        acc.s += 1
+    return body
+
+
+def _grad_body(phi, re, corrected):
+    @ti.func
+    def body(i, j, rij, r, acc: ti.template()):
+        wr = weight(r, re) / (r * r)
+        acc.g += (phi[j] - phi[i]) * wr * rij
+        if ti.static(corrected):
+            acc.C += wr * rij.outer_product(rij)
+    return body
+
+
+def _lap_body(phi, re):
+    @ti.func
+    def body(i, j, rij, r, acc: ti.template()):
+        acc.s += (phi[j] - phi[i]) * weight(r, re)
+    return body
+
+
+def _div_body(u, re, corrected):
+    @ti.func
+    def body(i, j, rij, r, acc: ti.template()):
+        wr = weight(r, re) / (r * r)
+        du = u[j] - u[i]
+        if ti.static(corrected):
+            acc.S += wr * rij.outer_product(du)
+            acc.C += wr * rij.outer_product(rij)
+        else:
+            acc.s += wr * du.dot(rij)
+    return body
+
+
+def _min_body(phi):
+    @ti.func
+    def body(i, j, rij, r, acc: ti.template()):
+        acc.s = ti.min(acc.s, phi[j])
+    return body
+
+
+def _pgrad_body(p, p_hat, re, corrected):
+    @ti.func
+    def body(i, j, rij, r, acc: ti.template()):
+        wr = weight(r, re) / (r * r)
+        acc.g += (p[j] - p_hat) * wr * rij
+        if ti.static(corrected):
+            acc.C += wr * rij.outer_product(rij)
+    return body
+
+
+# ---- operators ---------------------------------------------------------------------------
+@ti.func
+def number_density(nb: ti.template(), i, re, mask: ti.template()):
+    """n_i = sum_{j != i} w_ij  (eq. (4))."""
+    acc = ti.Struct(s=0.0)
+    nb.for_each_neighbour(i, nb.state.x[i], re, mask, ti.static(_nd_body(re)), acc)
+    return acc.s
+
+
+@ti.func
+def neighbour_count(nb: ti.template(), i, re, mask: ti.template()):
+    """Number of neighbours within re (for the neighbour-count free-surface criterion)."""
+    acc = ti.Struct(s=0)
+    nb.for_each_neighbour(i, nb.state.x[i], re, mask, ti.static(_count_body()), acc)
+    return acc.s
+
+
+@ti.func
+def moment_matrix_inverse(C: ti.template(), n0, guard):
+    """C_i^{-1} for the normalised moment matrix C_i = (1/n0) sum w_ij r_ij (x) r_ij / |r_ij|^2.
+
+    Falls back to d*I (the standard gradient, eq. (18)) where the guard rejects C_i.
+    """
+    return inverse_guarded(C / n0, guard, ti.static(C.n) * 1.0)
+
+
+@ti.func
+def gradient(nb: ti.template(), i, phi: ti.template(), re, n0, mask: ti.template(),
+             corrected: ti.template(), guard):
+    """Gradient of the scalar field ``phi`` at particle i.
+
+    Standard (eq. (1)):   <grad phi>_i = d/n0 sum (phi_j - phi_i) r_ij / |r_ij|^2 w_ij
+    Corrected (eq. (17)): <grad phi>_i = C_i^{-1} (1/n0) sum w_ij (phi_j - phi_i) r_ij / |r_ij|^2
+    The corrected form is exact for linear phi wherever the neighbours span d dimensions.
+    """
+    d = ti.static(nb.dim)
+    acc = ti.Struct(g=ti.Vector.zero(float, d), C=ti.Matrix.zero(float, d, d))
+    nb.for_each_neighbour(i, nb.state.x[i], re, mask, ti.static(_grad_body(phi, re, corrected)), acc)
+    out = acc.g * (d / n0)
+    if ti.static(corrected):
+        inv, ok = moment_matrix_inverse(acc.C, n0, guard)
+        out = inv @ acc.g / n0
+    return out
+
+
+@ti.func
+def laplacian(nb: ti.template(), i, phi: ti.template(), re, n0, lam, mask: ti.template()):
+    """<lap phi>_i = 2d/(lambda n0) sum (phi_j - phi_i) w_ij  (eq. (2)); phi scalar or vector."""
+    acc = ti.Struct(s=phi[i] * 0.0)
+    nb.for_each_neighbour(i, nb.state.x[i], re, mask, ti.static(_lap_body(phi, re)), acc)
+    return acc.s * (2.0 * nb.dim / (lam * n0))
+
+
+@ti.func
+def divergence(nb: ti.template(), i, u: ti.template(), re, n0, mask: ti.template(),
+               corrected: ti.template(), guard):
+    """Velocity divergence (eq. (22)) as the trace of the velocity-gradient tensor.
+
+    Standard: d/n0 sum (u_j - u_i) . r_ij / |r_ij|^2 w_ij.
+    Corrected: tr(C_i^{-1} S_i), S_i = (1/n0) sum w_ij r_ij (x) (u_j - u_i) / |r_ij|^2, i.e. the
+    sum of the corrected (eq. (17)) derivatives of each velocity component along its axis.
+    """
+    d = ti.static(nb.dim)
+    acc = ti.Struct(s=0.0, S=ti.Matrix.zero(float, d, d), C=ti.Matrix.zero(float, d, d))
+    nb.for_each_neighbour(i, nb.state.x[i], re, mask, ti.static(_div_body(u, re, corrected)), acc)
+    out = acc.s * (d / n0)
+    if ti.static(corrected):
+        inv, ok = moment_matrix_inverse(acc.C, n0, guard)
+        out = (inv @ acc.S).trace() / n0
+    return out
+
+
+@ti.func
+def neighbourhood_min(nb: ti.template(), i, phi: ti.template(), re, mask: ti.template()):
+    """min(phi_i, min_j phi_j) over the neighbourhood: p-hat_i of the pressure gradient."""
+    acc = ti.Struct(s=phi[i])
+    nb.for_each_neighbour(i, nb.state.x[i], re, mask, ti.static(_min_body(phi)), acc)
+    return acc.s
+
+
+@ti.func
+def pressure_gradient(nb: ti.template(), i, p: ti.template(), re, n0, mask: ti.template(),
+                      corrected: ti.template(), guard):
+    """Pressure gradient with the minimum-pressure stabilisation (Koshizuka & Oka 1996).
+
+    Eq. (1) or (17) applied to the differences ``p_j - p-hat_i`` where p-hat_i is the minimum
+    pressure over i's neighbourhood: in the standard form every pair term is repulsive.
+    """
+    d = ti.static(nb.dim)
+    p_hat = neighbourhood_min(nb, i, p, re, mask)
+    acc = ti.Struct(g=ti.Vector.zero(float, d), C=ti.Matrix.zero(float, d, d))
+    nb.for_each_neighbour(i, nb.state.x[i], re, mask, ti.static(_pgrad_body(p, p_hat, re, corrected)), acc)
+    out = acc.g * (d / n0)
+    if ti.static(corrected):
+        inv, ok = moment_matrix_inverse(acc.C, n0, guard)
+        out = inv @ acc.g / n0
+    return out

@@ -1,0 +1,120 @@
+"""Resolved solver parameters: physics, radii, lattice constants and numerical switches.
+
+This is what the solver consumes.  Scene files are parsed and validated elsewhere and
+turned into one of these; every number here is already checked and in SI units.
+"""
+import math
+from dataclasses import dataclass, replace
+from typing import Optional, Tuple
+
+from .weights import lattice_constants
+
+SOURCES = ("pnd", "divergence", "mixed")
+GRADIENTS = ("standard", "corrected")
+
+
+@dataclass(frozen=True)
+class SolverParams:
+    """Parameters of the MPS step (defaults: the best method measured, see README)."""
+
+    dim: int
+    l0: float
+    rho: float = 1000.0
+    nu: float = 1.0e-6
+    gravity: Tuple[float, ...] = ()
+    # radii as multiples of l0
+    re_nd_ratio: float = 2.1
+    re_grad_ratio: float = 2.1
+    re_lap_ratio: float = 3.1
+    # free surface: n* < beta n0; optional neighbour-count criterion (0 = off)
+    beta: float = 0.97
+    surface_count_ratio: float = 0.0
+    # PPE
+    source: str = "mixed"
+    source_gradient: str = "corrected"
+    pressure_gradient: str = "corrected"
+    gamma: Optional[float] = None      # None: 0.2 for pnd, 0.05 for mixed
+    compressibility: float = 0.0
+    clamp_negative: bool = True
+    cg_tol: Optional[float] = None     # None: 1e-9 in f64, 1e-6 in f32
+    cg_max_iter: int = 2000
+    guard: float = 1.0e-3              # det C / (tr C/d)^d below which eq. (17) falls back to (1)
+    # collision model (Koshizuka's), off by default
+    collision: bool = False
+    collision_ratio: float = 0.5
+    restitution: float = 0.2
+    # time step: fixed dt, or adaptive with dt <= dt (as maximum) when courant > 0
+    dt: float = 1.0e-3
+    courant: float = 0.0
+    viscous_number: float = 0.125
+
+    def __post_init__(self):
+        if self.dim not in (2, 3):
+            raise ValueError(f"dim = {self.dim!r}: expected 2 or 3")
+        if not (self.l0 > 0 and math.isfinite(self.l0)):
+            raise ValueError(f"l0 = {self.l0!r}: expected a positive number")
+        if not self.gravity:
+            g = (0.0, -9.81) if self.dim == 2 else (0.0, 0.0, -9.81)
+            object.__setattr__(self, "gravity", g)
+        if len(self.gravity) != self.dim:
+            raise ValueError(f"gravity must have {self.dim} components, got {self.gravity!r}")
+        if self.source not in SOURCES:
+            raise ValueError(f"source = {self.source!r}: expected one of {', '.join(SOURCES)}")
+        for name in ("source_gradient", "pressure_gradient"):
+            if getattr(self, name) not in GRADIENTS:
+                raise ValueError(f"{name} = {getattr(self, name)!r}: expected one of {', '.join(GRADIENTS)}")
+        if self.gamma is None:
+            object.__setattr__(self, "gamma", 0.2 if self.source == "pnd" else 0.05)
+        for name in ("rho", "dt", "re_nd_ratio", "re_grad_ratio", "re_lap_ratio", "beta"):
+            v = getattr(self, name)
+            if not (v > 0 and math.isfinite(v)):
+                raise ValueError(f"{name} = {v!r}: expected a positive number")
+        if self.nu < 0 or self.courant < 0 or self.compressibility < 0 or self.gamma < 0:
+            raise ValueError("nu, courant, compressibility and gamma must be non-negative")
+
+    def with_(self, **kw) -> "SolverParams":
+        return replace(self, **kw)
+
+    # derived -------------------------------------------------------------------------------
+    @property
+    def re_nd(self) -> float:
+        return self.re_nd_ratio * self.l0
+
+    @property
+    def re_grad(self) -> float:
+        return self.re_grad_ratio * self.l0
+
+    @property
+    def re_lap(self) -> float:
+        return self.re_lap_ratio * self.l0
+
+    @property
+    def re_max(self) -> float:
+        return max(self.re_nd, self.re_grad, self.re_lap)
+
+    @property
+    def n0_nd(self) -> float:
+        return lattice_constants(self.dim, self.l0, self.re_nd).n0
+
+    @property
+    def n0_grad(self) -> float:
+        return lattice_constants(self.dim, self.l0, self.re_grad).n0
+
+    @property
+    def n0_lap(self) -> float:
+        return lattice_constants(self.dim, self.l0, self.re_lap).n0
+
+    @property
+    def lam_lap(self) -> float:
+        return lattice_constants(self.dim, self.l0, self.re_lap).lam
+
+    @property
+    def surface_count_min(self) -> int:
+        if self.surface_count_ratio <= 0:
+            return 0
+        return int(math.ceil(self.surface_count_ratio * lattice_constants(self.dim, self.l0, self.re_nd).count))
+
+    def tolerance(self, precision: str) -> float:
+        if self.cg_tol is not None:
+            return self.cg_tol
+        return 1e-9 if precision == "f64" else 1e-6

@@ -1,0 +1,239 @@
+"""The pressure Poisson equation (PPE): free surface, source term, matrix-free operator.
+
+Discretisation (Koshizuka & Oka 1996; Iribe & Nakaza eq. (2)): with ``c = 2d/(lambda n0)``
+(Laplacian radius), the equation ``lap p = b`` becomes, for every unknown row i,
+
+    (A p)_i = c [ (sum_{j in S} w_ij) p_i - sum_{j in U} w_ij p_j ] + alpha rho/dt^2 p_i = -b_i
+
+where S are the fluid and wall neighbours (dummies never take part) and U those of them
+that are unknowns; free-surface neighbours are Dirichlet ``p = 0`` and appear only on the
+diagonal.  ``A`` is symmetric, and positive definite once every connected cluster of
+unknowns touches a Dirichlet row: clusters that do not (an enclosed pocket, a closed box)
+get their highest-id particle pinned to ``p = 0`` (:meth:`PressureSystem.anchor`).
+
+Source terms ``b`` (``n*``, ``u*`` after the explicit step):
+
+* ``pnd``        (eq. (8)/(21)):  b = -gamma rho/dt^2 (n* - n0)/n0
+* ``divergence`` (eq. (22)):      b = rho/dt div u*   (standard or corrected divergence)
+* ``mixed`` (Tanaka & Masunaga 2010, J. Comput. Phys. 229):
+  b = rho/dt div u* - gamma rho/dt^2 (n* - n0)/n0  with a small gamma.
+"""
+import taichi as ti
+
+from . import backend, operators
+from .state import FLUID, M_ALL, M_SOLVE, WALL
+from .weights import weight
+
+SOURCES = ("pnd", "divergence", "mixed")
+
+
+@ti.data_oriented
+class PressureSystem(backend.FieldOwner):
+    """PPE rows of one state: ``active``, ``diag``, ``rhs``, ``surface`` and the matvec."""
+
+    def __init__(self, state, grid, p):
+        """``p`` is a :class:`SolverParams`-like object (radii, constants, switches)."""
+        self.state = state
+        self.grid = grid
+        self.dim = state.dim
+        self.capacity = state.capacity
+        self.re_lap = p.re_lap
+        self.re_nd = p.re_nd
+        self.re_grad = p.re_grad
+        self.n0_nd = p.n0_nd
+        self.n0_grad = p.n0_grad
+        self.lap_coef = 2.0 * self.dim / (p.lam_lap * p.n0_lap)
+        self.beta_n0 = p.beta * p.n0_nd
+        self.count_min = p.surface_count_min  # 0 disables the neighbour-count criterion
+        self.rho = p.rho
+        self.compressibility = p.compressibility
+        self.guard = p.guard
+        fb = self._open_fields()
+        self.active = ti.field(ti.i32)
+        self.surface = ti.field(ti.i32)
+        self.diag = ti.field(float)
+        self.rhs = ti.field(float)
+        self.label = ti.field(ti.i32)
+        fb.dense(ti.i, self.capacity).place(self.active, self.surface, self.diag, self.rhs, self.label)
+        self.changed = ti.field(ti.i32)
+        self.n_unanchored = ti.field(ti.i32)
+        fb.place(self.changed, self.n_unanchored)
+        self._close_fields()
+
+    # ---- free surface and diagonal -------------------------------------------------------
+    @ti.kernel
+    def mark_rows(self, dt: float):
+        """Free surface (n*_i < beta n0, or too few neighbours) and the operator diagonal."""
+        for i in range(self.capacity):
+            k = self.state.kind[i]
+            act = 0
+            surf = 0
+            if k == FLUID or k == WALL:
+                surf = 0
+                if self.state.n[i] < self.beta_n0:
+                    surf = 1
+                if ti.static(self.count_min > 0):
+                    if operators.neighbour_count(self.grid, i, self.re_nd, M_ALL) < self.count_min:
+                        surf = 1
+                act = 1 - surf
+            self.surface[i] = surf
+            self.active[i] = act
+        for i in range(self.capacity):
+            dg = 0.0
+            if self.active[i]:
+                acc = ti.Struct(s=0.0)
+                self.grid.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
+                                             ti.static(self._diag_body()), acc)
+                dg = self.lap_coef * acc.s + self.compressibility * self.rho / (dt * dt)
+                if dg <= 0.0:
+                    # no fluid or wall neighbour at all: nothing to solve, p = 0
+                    self.active[i] = 0
+                    self.surface[i] = 1
+            self.diag[i] = dg
+
+    def _diag_body(self):
+        re = self.re_lap
+
+        @ti.func
+        def body(i, j, rij, r, acc: ti.template()):
+            acc.s += weight(r, re)
+        return body
+
+    # ---- clusters without a Dirichlet row ------------------------------------------------
+    @ti.kernel
+    def _seed_reach(self):
+        for i in range(self.capacity):
+            lab = 0
+            if self.active[i]:
+                acc = ti.Struct(s=0)
+                self.grid.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
+                                             ti.static(self._touch_body()), acc)
+                lab = 1 if acc.s > 0 else 0
+            self.label[i] = lab
+
+    def _touch_body(self):
+        @ti.func
+        def body(i, j, rij, r, acc: ti.template()):
+            if self.active[j] == 0:
+                acc.s = 1
+        return body
+
+    @ti.kernel
+    def _spread_reach(self, reverse: ti.i32):
+        # In-place sweeps in cell order: reach travels far within one sweep; the fixed
+        # point (every row connected to a Dirichlet row) does not depend on the order.
+        self.changed[None] = 0
+        n = self.grid.cell_start[self.grid.ncell_total[None]]
+        for s in range(n):
+            i = self.grid.sorted_ids[n - 1 - s if reverse else s]
+            if self.active[i] and self.label[i] == 0:
+                acc = ti.Struct(s=0)
+                self.grid.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
+                                             ti.static(self._reach_body()), acc)
+                if acc.s > 0:
+                    self.label[i] = 1
+                    self.changed[None] = 1
+
+    def _reach_body(self):
+        @ti.func
+        def body(i, j, rij, r, acc: ti.template()):
+            if self.active[j] and self.label[j] == 1:
+                acc.s = 1
+        return body
+
+    @ti.kernel
+    def _init_labels(self) -> ti.i32:
+        # Unreached rows start at -(i+1); min-label propagation leaves every row of an
+        # unanchored cluster at -(largest id in it + 1): a unique representative.
+        count = 0
+        for i in range(self.capacity):
+            if self.active[i] and self.label[i] == 0:
+                self.label[i] = -(i + 1)
+                count += 1
+        return count
+
+    @ti.kernel
+    def _spread_labels(self, reverse: ti.i32):
+        self.changed[None] = 0
+        n = self.grid.cell_start[self.grid.ncell_total[None]]
+        for s in range(n):
+            i = self.grid.sorted_ids[n - 1 - s if reverse else s]
+            if self.active[i] and self.label[i] < 0:
+                acc = ti.Struct(s=self.label[i])
+                self.grid.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
+                                             ti.static(self._label_body()), acc)
+                if acc.s < self.label[i]:
+                    self.label[i] = acc.s
+                    self.changed[None] = 1
+
+    def _label_body(self):
+        @ti.func
+        def body(i, j, rij, r, acc: ti.template()):
+            if self.active[j] and self.label[j] < 0:
+                acc.s = ti.min(acc.s, self.label[j])
+        return body
+
+    @ti.kernel
+    def _pin(self) -> ti.i32:
+        pinned = 0
+        for i in range(self.capacity):
+            if self.active[i] and self.label[i] == -(i + 1):
+                # the cluster's representative becomes a Dirichlet row; its neighbours
+                # keep it on their diagonal, as for any Dirichlet neighbour
+                self.active[i] = 0
+                self.surface[i] = 1
+                pinned += 1
+        return pinned
+
+    def _sweep(self, kernel):
+        reverse = 0
+        for _ in range(4 * self.capacity + 4):
+            kernel(reverse)
+            if not self.changed[None]:
+                return
+            reverse ^= 1
+
+    def anchor(self) -> int:
+        """Pin one row of every cluster of unknowns that touches no Dirichlet row.
+
+        Returns the number of rows pinned (0 in every ordinary free-surface flow).
+        """
+        self._seed_reach()
+        self._sweep(self._spread_reach)
+        if self._init_labels() == 0:
+            return 0
+        self._sweep(self._spread_labels)
+        return self._pin()
+
+    # ---- source term ---------------------------------------------------------------------
+    @ti.kernel
+    def source(self, dt: float, mode: ti.template(), corrected: ti.template(), gamma: float):
+        """rhs_i = -b_i for active rows (A p = -lap p).  See the module docstring for b."""
+        for i in range(self.capacity):
+            b = 0.0
+            if self.active[i]:
+                if ti.static(mode != "pnd"):
+                    div = operators.divergence(self.grid, i, self.state.v, self.re_grad, self.n0_grad,
+                                               M_SOLVE, corrected, self.guard)
+                    b += self.rho / dt * div
+                if ti.static(mode != "divergence"):
+                    b -= gamma * self.rho / (dt * dt) * (self.state.n[i] - self.n0_nd) / self.n0_nd
+            self.rhs[i] = -b
+
+    # ---- the operator --------------------------------------------------------------------
+    @ti.func
+    def apply(self, x: ti.template(), i):
+        """(A x)_i: diagonal times x_i minus the unknown neighbours' weighted values."""
+        acc = ti.Struct(s=0.0)
+        self.grid.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
+                                     ti.static(self._offdiag_body(x)), acc)
+        return self.diag[i] * x[i] - self.lap_coef * acc.s
+
+    def _offdiag_body(self, x):
+        re = self.re_lap
+
+        @ti.func
+        def body(i, j, rij, r, acc: ti.template()):
+            if self.active[j]:
+                acc.s += weight(r, re) * x[j]
+        return body

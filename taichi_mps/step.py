@@ -1,0 +1,131 @@
+"""The semi-implicit MPS step, one physical term per kernel (Koshizuka & Oka 1996; Iribe &
+Nakaza §2(2)).  The :class:`~taichi_mps.simulation.Simulation` calls them in order:
+
+1. :meth:`StepKernels.explicit`   eqs. (6), (7): u* = u + dt (nu lap u + g), r* = r + dt u*
+2. :meth:`StepKernels.collision`  optional Koshizuka collision model below alpha*l0
+3. :meth:`StepKernels.number_density`   n*_i at r* (eq. (4)), every kind present
+4. PPE (:mod:`pressure`) and its solve (:mod:`linalg`)
+5. :meth:`StepKernels.clamp_negative`   p = max(p, 0)
+6. :meth:`StepKernels.correct`    eqs. (9), (10): u' = -dt/rho grad p, u = u* + u', r = r* + dt u'
+
+Only FLUID particles move; walls and dummies are fixed (zero velocity, no-slip).
+"""
+import taichi as ti
+
+from . import backend, operators
+from .state import FLUID, M_ALL, M_SOLVE, REMOVED
+
+
+@ti.data_oriented
+class StepKernels(backend.FieldOwner):
+    def __init__(self, state, grid, p):
+        self.state = state
+        self.grid = grid
+        self.dim = state.dim
+        self.capacity = state.capacity
+        self.nu = p.nu
+        self.rho = p.rho
+        self.gravity = ti.Vector(list(p.gravity))
+        self.re_nd = p.re_nd
+        self.re_grad = p.re_grad
+        self.re_lap = p.re_lap
+        self.n0_lap = p.n0_lap
+        self.lam_lap = p.lam_lap
+        self.n0_grad = p.n0_grad
+        self.guard = p.guard
+        self.corrected_force = p.pressure_gradient == "corrected"
+        self.coll_dist = p.collision_ratio * p.l0
+        self.restitution = p.restitution
+        fb = self._open_fields()
+        self.acc = ti.Vector.field(self.dim, float)
+        fb.dense(ti.i, self.capacity).place(self.acc)
+        self.vmax = ti.field(float)
+        fb.place(self.vmax)
+        self._close_fields()
+
+    @ti.kernel
+    def explicit(self, dt: float):
+        """u* = u + dt (nu lap u + g); r* = r + dt u*  (viscosity over every kind: no-slip)."""
+        for i in range(self.capacity):
+            if self.state.kind[i] == FLUID:
+                a = ti.Vector(self.gravity)
+                if ti.static(self.nu > 0.0):
+                    a += self.nu * operators.laplacian(self.grid, i, self.state.v, self.re_lap,
+                                                       self.n0_lap, self.lam_lap, M_ALL)
+                self.acc[i] = a
+        for i in range(self.capacity):
+            if self.state.kind[i] == FLUID:
+                self.state.v[i] += dt * self.acc[i]
+                self.state.x[i] += dt * self.state.v[i]
+
+    def _collision_body(self):
+        dist = self.coll_dist
+        e = self.restitution
+
+        @ti.func
+        def body(i, j, rij, r, acc: ti.template()):
+            if r < dist:
+                n = rij / r
+                approach = (self.state.v[i] - self.state.v[j]).dot(n)
+                if approach > 0.0:
+                    # equal masses share the impulse; a wall or dummy is immovable
+                    share = 0.5 if self.state.kind[j] == FLUID else 1.0
+                    acc.dv -= share * (1.0 + e) * approach * n
+        return body
+
+    @ti.kernel
+    def collision(self, dt: float):
+        """Koshizuka's collision model: pairs closer than alpha*l0 that approach exchange
+        normal momentum with restitution e (velocities from the pre-collision state)."""
+        for i in range(self.capacity):
+            dv = ti.Vector.zero(float, self.dim)
+            if self.state.kind[i] == FLUID:
+                acc = ti.Struct(dv=ti.Vector.zero(float, self.dim))
+                self.grid.for_each_neighbour(i, self.state.x[i], self.coll_dist, M_ALL,
+                                             ti.static(self._collision_body()), acc)
+                dv = acc.dv
+            self.acc[i] = dv
+        for i in range(self.capacity):
+            if self.state.kind[i] == FLUID:
+                self.state.v[i] += self.acc[i]
+                self.state.x[i] += dt * self.acc[i]
+
+    @ti.kernel
+    def number_density(self):
+        """n*_i (eq. (4)) over every kind present; dummies only need it as neighbours."""
+        for i in range(self.capacity):
+            k = self.state.kind[i]
+            nd = 0.0
+            if k != REMOVED:
+                nd = operators.number_density(self.grid, i, self.re_nd, M_ALL)
+            self.state.n[i] = nd
+
+    @ti.kernel
+    def clamp_negative(self):
+        for i in range(self.capacity):
+            self.state.p[i] = ti.max(self.state.p[i], 0.0)
+
+    @ti.kernel
+    def correct(self, dt: float):
+        """u' = -dt/rho grad p (standard eq. (1) or corrected eq. (17), with p-hat);
+        u = u* + u'; r = r* + dt u'."""
+        for i in range(self.capacity):
+            a = ti.Vector.zero(float, self.dim)
+            if self.state.kind[i] == FLUID:
+                g = operators.pressure_gradient(self.grid, i, self.state.p, self.re_grad, self.n0_grad,
+                                                M_SOLVE, self.corrected_force, self.guard)
+                a = -g / self.rho
+            self.acc[i] = a
+        for i in range(self.capacity):
+            if self.state.kind[i] == FLUID:
+                du = dt * self.acc[i]
+                self.state.v[i] += du
+                self.state.x[i] += dt * du
+
+    @ti.kernel
+    def max_speed(self) -> float:
+        self.vmax[None] = 0.0
+        for i in range(self.capacity):
+            if self.state.kind[i] == FLUID:
+                ti.atomic_max(self.vmax[None], self.state.v[i].norm())
+        return self.vmax[None]

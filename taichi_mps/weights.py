@@ -1,0 +1,60 @@
+"""MPS weight function and the ideal-lattice constants n0, lambda and N0.
+
+Weight (Koshizuka & Oka 1996, Nucl. Sci. Eng. 123; Iribe & Nakaza eq. (3) as intended)::
+
+    w(r) = re / r - 1    for 0 < r < re,   0 otherwise.
+
+``n0`` (reference number density, Iribe & Nakaza eq. (4) on the ideal lattice) and
+``lambda`` (Laplacian correction, Koshizuka & Oka 1996)::
+
+    n0 = sum_j w(|r_j|),      lambda = sum_j |r_j|^2 w(|r_j|) / sum_j w(|r_j|)
+
+are evaluated at an interior point of the square (2D) / cubic (3D) lattice of spacing l0.
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import taichi as ti
+
+
+@ti.func
+def weight(r, re):
+    """w(r) = re/r - 1 on (0, re), else 0."""
+    w = 0.0
+    if r > 0.0 and r < re:
+        w = re / r - 1.0
+    return w
+
+
+@dataclass(frozen=True)
+class LatticeConstants:
+    """Constants of one radius on the ideal lattice: n0, lambda, neighbour count N0."""
+
+    re: float
+    n0: float
+    lam: float
+    count: int
+
+
+def lattice_offsets(dim: int, l0: float, re: float) -> np.ndarray:
+    """Offsets of the ideal lattice points within 0 < |r| < re of a lattice point."""
+    if dim not in (2, 3):
+        raise ValueError(f"dim = {dim!r}: expected 2 or 3")
+    if not (l0 > 0 and re > 0):
+        raise ValueError("l0 and re must be positive")
+    k = int(math.ceil(re / l0)) + 1
+    axis = np.arange(-k, k + 1, dtype=np.float64) * l0
+    pts = np.stack(np.meshgrid(*([axis] * dim), indexing="ij"), axis=-1).reshape(-1, dim)
+    r = np.linalg.norm(pts, axis=1)
+    return pts[(r > 0) & (r < re)]
+
+
+def lattice_constants(dim: int, l0: float, re: float) -> LatticeConstants:
+    """n0, lambda and neighbour count of radius ``re`` on the ideal lattice of spacing l0."""
+    pts = lattice_offsets(dim, l0, re)
+    r = np.linalg.norm(pts, axis=1)
+    w = re / r - 1.0
+    return LatticeConstants(re=float(re), n0=float(w.sum()), lam=float((r**2 * w).sum() / w.sum()),
+                            count=int(len(pts)))

@@ -1,0 +1,49 @@
+"""Test configuration: ``--arch`` (default cpu) and one Taichi runtime per precision.
+
+Taichi can hold one runtime at a time, so tests that take the ``precision`` fixture are
+sorted by precision and the runtime is re-initialised only when it changes (each change
+recompiles the kernels, so it happens once per precision per session).
+"""
+import pytest
+
+import taichi_mps as tm
+from taichi_mps import backend
+
+
+def pytest_addoption(parser):
+    parser.addoption("--arch", default="cpu", choices=list(backend.ARCHS),
+                     help="Taichi arch the tests run on (default: cpu)")
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "slow: long validation runs, deselected by default")
+
+
+def pytest_collection_modifyitems(config, items):
+    def key(item):
+        cs = getattr(item, "callspec", None)
+        prec = cs.params.get("precision", "f64") if cs else "f64"
+        return 0 if prec == "f64" else 1
+
+    items.sort(key=key)  # stable: file order is kept within each precision
+
+
+def use_backend(arch: str, precision: str):
+    cur = backend.current() if backend.is_initialised() else None
+    if cur and cur["arch"] == arch and cur["precision"] == precision:
+        return cur
+    backend.reset()
+    return tm.init(arch=arch, precision=precision)
+
+
+@pytest.fixture(params=["f64", "f32"])
+def precision(request):
+    use_backend(request.config.getoption("--arch"), request.param)
+    return request.param
+
+
+@pytest.fixture
+def f64(request):
+    """For tests whose references need double precision."""
+    use_backend(request.config.getoption("--arch"), "f64")
+    return "f64"

@@ -1,0 +1,39 @@
+"""Shared test geometry: small tanks built with the public builder."""
+import numpy as np
+
+from taichi_mps import builder
+from taichi_mps.params import SolverParams
+from taichi_mps.simulation import Simulation
+from taichi_mps.state import WALL
+
+
+def tank_2d(l0=0.025, width=0.3, depth=0.3, freeboard=0.1, **params):
+    fluid = builder.fluid_box([0.0, 0.0], [width, depth], l0)
+    walls = builder.tank([0.0, 0.0], [width, depth + freeboard], l0)
+    x, kind = builder.combine(fluid, walls)
+    p = SolverParams(dim=2, l0=l0, **params)
+    lo = [-5 * l0, -5 * l0]
+    hi = [width + 5 * l0, depth + freeboard + 0.5]
+    return x, kind, p, lo, hi
+
+
+def tank_3d(l0=0.05, width=0.3, depth=0.3, freeboard=0.1, **params):
+    fluid = builder.fluid_box([0.0, 0.0, 0.0], [width, width, depth], l0)
+    walls = builder.tank([0.0, 0.0, 0.0], [width, width, depth + freeboard], l0)
+    x, kind = builder.combine(fluid, walls)
+    p = SolverParams(dim=3, l0=l0, **params)
+    lo = [-5 * l0] * 3
+    hi = [width + 5 * l0, width + 5 * l0, depth + freeboard + 0.5]
+    return x, kind, p, lo, hi
+
+
+def bottom_probe(x, kind, l0, width, dim):
+    """Index of the first-layer wall particle nearest the centre of the tank bottom."""
+    cand = np.flatnonzero((kind == WALL) & (np.abs(x[:, -1] + 0.5 * l0) < 1e-9))
+    centre = np.full(dim - 1, width / 2)
+    return int(cand[np.argmin(((x[cand, :-1] - centre) ** 2).sum(1))])
+
+
+def make_sim(case):
+    x, kind, p, lo, hi = case
+    return Simulation(x, kind, p, lo, hi)

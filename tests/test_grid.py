@@ -1,0 +1,119 @@
+"""Neighbour search against brute force, removal of escapees, the prefix sum."""
+import numpy as np
+import pytest
+import taichi as ti
+
+from taichi_mps.grid import NeighbourGrid
+from taichi_mps.state import DUMMY, FLUID, M_ALL, M_FLUID, REMOVED, WALL, ParticleState
+
+K = 160  # room for every neighbour in these tests
+
+
+@ti.data_oriented
+class Collector:
+    """Writes each particle's neighbour ids (as the grid visits them) into a field."""
+
+    def __init__(self, grid):
+        self.grid = grid
+        self.ids = ti.field(ti.i32, shape=(grid.capacity, K))
+        self.cnt = ti.field(ti.i32, shape=grid.capacity)
+
+    @ti.kernel
+    def collect(self, re: float, mask: ti.template()):
+        for i in range(self.grid.capacity):
+            n = 0
+            if self.grid.state.kind[i] != REMOVED:
+                acc = ti.Struct(n=0)
+                self.grid.for_each_neighbour(i, self.grid.state.x[i], re, mask,
+                                             ti.static(self._body_for(self)), acc)
+                n = acc.n
+            self.cnt[i] = n
+
+    def _body_for(self, buf):
+        @ti.func
+        def body(i, j, rij, r, acc: ti.template()):
+            buf.ids[i, acc.n] = j
+            acc.n += 1
+        return body
+
+    def lists(self):
+        ids, cnt = self.ids.to_numpy(), self.cnt.to_numpy()
+        return [sorted(ids[i, : cnt[i]].tolist()) for i in range(len(cnt))]
+
+
+def brute(x, kind, re, mask):
+    out = []
+    for i in range(len(x)):
+        if kind[i] == REMOVED:
+            out.append([])
+            continue
+        d2 = ((x - x[i]) ** 2).sum(1)
+        ok = (d2 < re * re) & (d2 > 0) & (kind != REMOVED) & (((mask >> np.clip(kind, 0, 31)) & 1) == 1)
+        out.append(sorted(np.flatnonzero(ok).tolist()))
+    return out
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_neighbours_match_brute_force(dim, precision):
+    rng = np.random.default_rng(7 + dim)
+    n = 900 if dim == 2 else 2500
+    lo, hi = np.zeros(dim), np.ones(dim)
+    x = rng.uniform(lo, hi, (n, dim))
+    # crowd the faces and corners of the box, where cell indices are easiest to get wrong
+    x[:100] = np.where(rng.random((100, dim)) < 0.5, lo + 1e-7, hi - 1e-7) * (rng.random((100, dim)) < 0.7) \
+        + x[:100] * (rng.random((100, dim)) >= 0.7)
+    x[:100] = np.clip(x[:100], lo, hi - 1e-7)
+    kind = rng.choice([FLUID, WALL, DUMMY], n).astype(np.int32)
+    kind[100:130] = REMOVED
+    state = ParticleState(n + 10, dim)  # spare capacity stays REMOVED
+    state.load(x, kind)
+    re = 0.13 if dim == 2 else 0.16
+    grid = NeighbourGrid(state, lo, hi, re)
+    assert grid.build() == 0
+    col = Collector(grid)
+    xs = state.x.to_numpy().astype(np.float64)  # positions as stored (f32 or f64)
+    ks = state.kind.to_numpy()
+    for mask in (M_ALL, M_FLUID):
+        col.collect(re, mask)
+        got = col.lists()
+        want = brute(xs, ks, re, mask)
+        # pairs at distance ~re can flip under f32 rounding; compare away from that shell
+        for i in range(n):
+            if got[i] != want[i]:
+                diff = set(got[i]) ^ set(want[i])
+                r = np.sqrt(((xs[list(diff)] - xs[i]) ** 2).sum(1))
+                assert np.allclose(r, re, rtol=1e-5), (i, sorted(diff), r)
+        assert sum(map(len, got)) > 3 * n  # the test really exercises neighbourhoods
+
+
+def test_escapees_are_removed_and_counted(f64):
+    x = np.array([[0.5, 0.5], [1.5, 0.5], [0.5, -0.01], [np.nan, 0.5], [0.2, 0.999], [1e30, 0]])
+    state = ParticleState(6, 2)
+    state.load(x, np.zeros(6, np.int32))
+    grid = NeighbourGrid(state, [0, 0], [1, 1], 0.1)
+    assert grid.build() == 4
+    kind = state.kind.to_numpy()
+    assert kind.tolist() == [FLUID, REMOVED, REMOVED, REMOVED, FLUID, REMOVED]
+    assert grid.removed_total[None] == 4
+    assert grid.build() == 0  # counted once
+
+
+def test_prefix_sum_over_many_blocks(f64):
+    # more cells than one scan block (256): the two-level scan must stitch blocks together
+    rng = np.random.default_rng(3)
+    x = rng.uniform(0, 1, (5000, 2))
+    state = ParticleState(5000, 2)
+    state.load(x, np.zeros(5000, np.int32))
+    grid = NeighbourGrid(state, [0, 0], [1, 1], 1 / 40)
+    grid.build()
+    nc = grid.ncell_total[None]
+    assert nc == 1600
+    start = grid.cell_start.to_numpy()[: nc + 1]
+    ci = np.floor(x * 40).astype(int)
+    counts = np.bincount(ci[:, 0] + 40 * ci[:, 1], minlength=nc)
+    assert np.array_equal(start, np.concatenate([[0], np.cumsum(counts)]))
+    ids = grid.sorted_ids.to_numpy()
+    for c in (0, 255, 256, 257, 1000, 1599):
+        members = ids[start[c]:start[c + 1]]
+        assert sorted(members) == members.tolist()  # sorted within the cell: fixed sum order
+        assert set(members) == set(np.flatnonzero(ci[:, 0] + 40 * ci[:, 1] == c))

@@ -1,0 +1,106 @@
+"""The matrix-free PCG against numpy.linalg.solve of the explicitly assembled PPE."""
+import numpy as np
+import pytest
+
+from taichi_mps import builder
+from taichi_mps.params import SolverParams
+from taichi_mps.simulation import Simulation
+from taichi_mps.state import FLUID, WALL
+from taichi_mps.weights import lattice_constants
+
+from helpers import make_sim, tank_2d, tank_3d
+
+
+def weights(x, i, re, members):
+    d = np.sqrt(((x[members] - x[i]) ** 2).sum(1))
+    ok = (d > 0) & (d < re)
+    return members[ok], re / d[ok] - 1
+
+
+def assemble(x, kind, p, dt):
+    """The PPE of pressure.py, assembled densely from first principles (no solver code)."""
+    n = len(x)
+    all_ = np.arange(n)
+    re_nd, re_lap = p.re_nd, p.re_lap
+    n0 = lattice_constants(p.dim, p.l0, re_nd).n0
+    lc = lattice_constants(p.dim, p.l0, re_lap)
+    nd = np.array([weights(x, i, re_nd, all_)[1].sum() for i in range(n)])
+    solve_set = np.flatnonzero((kind == FLUID) | (kind == WALL))
+    active = np.zeros(n, bool)
+    active[solve_set] = nd[solve_set] >= p.beta * n0
+    idx = np.flatnonzero(active)
+    pos = {int(i): k for k, i in enumerate(idx)}
+    A = np.zeros((len(idx), len(idx)))
+    coef = 2 * p.dim / (lc.lam * lc.n0)
+    for k, i in enumerate(idx):
+        js, w = weights(x, i, re_lap, solve_set)
+        A[k, k] = coef * w.sum()
+        for j, wj in zip(js, w):
+            if active[j]:
+                A[k, pos[int(j)]] -= coef * wj
+    return A, active, nd
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_pcg_matches_dense_solve(dim, f64):
+    case = tank_2d(l0=0.05, source="pnd") if dim == 2 else tank_3d(l0=0.06, width=0.24, depth=0.24, source="pnd")
+    x, kind, p, lo, hi = case
+    rng = np.random.default_rng(4)
+    x = x.copy()
+    x[kind == FLUID] += rng.uniform(-0.1, 0.1, (int((kind == FLUID).sum()), dim)) * p.l0
+    sim = Simulation(x, kind, p.with_(cg_tol=1e-13), lo, hi)
+    dt = 1e-3
+    sim.grid.build()
+    sim.kernels.number_density()
+    sim.ppe.mark_rows(dt)
+    assert sim.ppe.anchor() == 0
+    sim.ppe.source(dt, "pnd", False, p.gamma)
+    info = sim.pcg.solve(sim.ppe, sim.state.p, sim.ppe.rhs, 1e-13, 5000)
+    assert info.converged
+
+    A, active, nd = assemble(x, kind, p, dt)
+    assert np.allclose(sim.state.n.to_numpy(), nd, rtol=1e-12, atol=1e-12)
+    assert np.array_equal(sim.ppe.active.to_numpy().astype(bool), active)
+    assert 0 < active.sum() < (kind != 2).sum()  # a real free surface exists
+    n0 = lattice_constants(dim, p.l0, p.re_nd).n0
+    b = p.gamma * p.rho / dt**2 * (nd - n0) / n0  # -(pnd source), the rhs of A p = -lap p
+    rhs = sim.ppe.rhs.to_numpy()
+    assert np.allclose(rhs[active], b[active], rtol=1e-12, atol=1e-9 * np.abs(b).max())
+    assert np.all(rhs[~active] == 0)
+    p_ref = np.linalg.solve(A, rhs[active])
+    got = sim.state.p.to_numpy()
+    err = np.abs(got[active] - p_ref).max() / np.abs(p_ref).max()
+    assert err < 1e-8, err
+    assert np.all(got[~active] == 0)
+    # warm start from the solution converges at once
+    again = sim.pcg.solve(sim.ppe, sim.state.p, sim.ppe.rhs, 1e-8, 5000)
+    assert again.iterations <= 1
+
+
+def test_closed_box_without_free_surface_is_anchored(f64):
+    l0 = 0.05
+    fluid = builder.fluid_box([0, 0], [0.3, 0.3], l0)
+    walls = builder.tank([0, 0], [0.3, 0.3], l0, open_top=False)
+    x, kind = builder.combine(fluid, walls)
+    p = SolverParams(dim=2, l0=l0, source="pnd")
+    sim = Simulation(x, kind, p, [-0.3, -0.3], [0.6, 0.6])
+    sim.grid.build()
+    sim.kernels.number_density()
+    sim.ppe.mark_rows(1e-3)
+    assert sim.ppe.surface.to_numpy()[kind != 2].sum() == 0  # no Dirichlet row at all
+    assert sim.ppe.anchor() == 1                              # one cluster, one pin
+    info = sim.step(1e-3)
+    assert info.solve.converged and info.pinned == 1
+    assert np.all(np.isfinite(sim.state.p.to_numpy()))
+
+
+def test_two_pockets_get_one_pin_each(f64):
+    l0 = 0.05
+    parts = []
+    for x0 in (0.0, 1.0):  # two closed boxes far apart
+        parts.append(builder.fluid_box([x0, 0], [x0 + 0.2, 0.2], l0))
+        parts.append(builder.tank([x0, 0], [x0 + 0.2, 0.2], l0, open_top=False))
+    x, kind = builder.combine(*parts)
+    sim = Simulation(x, kind, SolverParams(dim=2, l0=l0), [-0.5, -0.5], [1.7, 0.7])
+    info = sim.step(1e-3)
+    assert info.pinned == 2 and info.solve.converged
