@@ -1,8 +1,8 @@
 """Particle geometry as numpy arrays: fluid blocks, open-top tanks, solid obstacles.
 
 Pure numpy, no Taichi: positions lie on the lattice of spacing l0, cell-centred in the box
-they fill, so a fluid box [lo, hi] holds round((hi - lo)/l0) particles per axis and its
-still-water surface is exactly at hi.  Wall shells are layered outward from the surface
+they fill, so a fluid box [lo, hi] holds floor((hi - lo)/l0) particles per axis (scenes
+require whole multiples of l0) and its still-water surface is exactly at hi.  Wall shells are layered outward from the surface
 they bound: the first ``wall_layers`` are WALL (pressure unknowns), the next
 ``dummy_layers`` DUMMY (number density only).
 """
@@ -21,7 +21,7 @@ def default_dummy_layers(re_nd_ratio: float) -> int:
 def _lattice(lo, hi, l0):
     lo = np.asarray(lo, np.float64)
     hi = np.asarray(hi, np.float64)
-    counts = np.rint((hi - lo) / l0).astype(np.int64)
+    counts = np.floor((hi - lo) / l0 + 1e-6).astype(np.int64)
     if np.any(counts < 1):
         return np.zeros((0, len(lo)))
     axes = [lo[k] + (np.arange(counts[k]) + 0.5) * l0 for k in range(len(lo))]

@@ -1,0 +1,166 @@
+"""Command line: ``python -m taichi_mps [SCENE] [options]`` runs a scene.
+
+Subcommands: ``run`` (the default), ``render``, ``plot``.  Errors in the scene or the
+arguments print one message and exit with status 2, never a traceback.  Exit status:
+0 completed, 2 bad input, 3 the run diverged, 130 interrupted (Ctrl-C).
+"""
+import argparse
+import math
+import os
+import sys
+from pathlib import Path
+
+DEFAULT_SCENE = "dam_break_2d"
+SUBCOMMANDS = ("run", "render", "plot")
+
+
+def scenes_dir() -> Path:
+    env = os.environ.get("TAICHI_MPS_SCENES")
+    if env:
+        return Path(env)
+    here = Path(__file__).resolve().parent.parent / "scenes"
+    return here if here.is_dir() else Path.cwd() / "scenes"
+
+
+def shipped_scenes():
+    d = scenes_dir()
+    return sorted(p.stem for p in d.glob("*.toml")) if d.is_dir() else []
+
+
+def resolve_scene(name: str) -> str:
+    """A path to a scene file, or the name of a shipped scene."""
+    if os.path.isfile(name):
+        return name
+    cand = scenes_dir() / (name if name.endswith(".toml") else name + ".toml")
+    if cand.is_file():
+        return str(cand)
+    raise UsageError(f"scene '{name}': no such file and no shipped scene of that name "
+                     f"(shipped: {', '.join(shipped_scenes()) or 'none found'})")
+
+
+class UsageError(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        self.print_usage(sys.stderr)
+        raise UsageError(message)
+
+
+def _positive(text):
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number")
+    if not (v > 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a positive number")
+    return v
+
+
+def _non_negative(text):
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number")
+    if not (v >= 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a number >= 0")
+    return v
+
+
+def _backend_args(p):
+    from .backend import ARCHS, PRECISIONS
+
+    p.add_argument("--arch", default="cpu", choices=ARCHS, help="Taichi backend (default cpu)")
+    p.add_argument("--precision", default="f64", choices=PRECISIONS, help="floating point (default f64)")
+
+
+def run_parser():
+    p = _Parser(prog="python -m taichi_mps", description="Run an MPS scene.")
+    p.add_argument("scene", nargs="?", default=DEFAULT_SCENE,
+                   help=f"scene file or shipped scene name (default {DEFAULT_SCENE})")
+    _backend_args(p)
+    p.add_argument("--end-time", type=_positive, help="simulated seconds (overrides run.end_time)")
+    p.add_argument("--out", help="output folder (default renders/<scene>)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY.PATH=VALUE",
+                   help="override a scene key, e.g. --set numerics.source=pnd (repeatable)")
+    p.add_argument("--no-render", action="store_true", help="no frames and no video")
+    p.add_argument("--renderer", choices=("auto", "ggui", "raster"), default="auto",
+                   help="frame renderer (default: GGUI where Vulkan works, else raster)")
+    p.add_argument("--frame-every", type=_non_negative, metavar="DT", help="simulated seconds between frames")
+    p.add_argument("--checkpoint-every", type=_non_negative, metavar="DT",
+                   help="simulated seconds between checkpoints")
+    p.add_argument("--resume", metavar="DIR_OR_FILE", help="continue from a run folder's latest checkpoint")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing run in the output folder")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    return p
+
+
+def cmd_run(argv):
+    args = run_parser().parse_args(argv)
+    from .config import SceneError, load_scene
+
+    path = resolve_scene(args.scene)
+    scene = load_scene(path, args.overrides)
+    if args.end_time is not None:
+        scene.run.end_time = args.end_time
+    out = args.out or os.path.join("renders", scene.name)
+    if args.resume and not args.out and os.path.isdir(args.resume):
+        out = args.resume
+    from . import backend
+
+    backend.init(arch=args.arch, precision=args.precision)
+    from .runner import STATUS_EXIT, Runner
+
+    renderer = None
+    if not args.no_render:
+        renderer = _make_renderer(scene, out, args.renderer)
+    runner = Runner(scene, out, renderer=renderer, resume=args.resume, overwrite=args.overwrite,
+                    quiet=args.quiet, frame_every=args.frame_every, checkpoint_every=args.checkpoint_every)
+    summary = runner.execute()
+    if not args.quiet or summary["status"] != "completed":
+        _report(summary, out)
+    return STATUS_EXIT.get(summary["status"], 1)
+
+
+def _make_renderer(scene, out, which):
+    try:
+        from .render import make_renderer
+    except ImportError:  # the rendering layer is optional until it lands
+        return None
+    return make_renderer(scene, out, which)
+
+
+def _report(summary, out):
+    s = summary
+    line = (f"{s['scene']}: {s['status']} at t = {s['simulated_time']:.6g} s after {s['steps']} steps, "
+            f"{s['wall_time_s']:.1f} s wall, {s['particle_steps_per_s'] / 1e3:.0f}k particle-steps/s, "
+            f"CG {s['cg_iterations']['mean']:.1f} it/step (max {s['cg_iterations']['max']}), "
+            f"{s['removed_particles']} removed; outputs in {out}")
+    print(line, file=sys.stderr)
+    if s["status"] == "interrupted":
+        print(f"resume with: python -m taichi_mps {s['scene_file']} --resume {out}", file=sys.stderr)
+
+
+def main(argv=None):
+    argv = list(sys.argv[1:] if argv is None else argv)
+    from .config import SceneError
+
+    from .runner import RunError
+    try:
+        if argv and argv[0] in SUBCOMMANDS:
+            cmd, rest = argv[0], argv[1:]
+        else:
+            cmd, rest = "run", argv
+        if cmd == "run":
+            return cmd_run(rest)
+        from . import render as _render
+
+        return _render.main(cmd, rest)
+    except (SceneError, RunError, UsageError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Output files: atomic writes, probe CSV, run summary, VTK snapshots, checkpoints."""

@@ -1,0 +1,104 @@
+"""From a validated :class:`~taichi_mps.config.Scene` to particles and solver parameters.
+
+Geometry errors (a fluid block overlapping a wall or another block, particles outside the
+domain) are caught here, before anything runs, as :class:`~taichi_mps.config.SceneError`.
+"""
+import numpy as np
+
+from . import builder
+from .config import Scene, SceneError
+from .params import SolverParams
+from .state import FLUID
+
+
+def solver_params(scene: Scene) -> SolverParams:
+    n = scene.numerics
+    ph = scene.physics
+    return SolverParams(
+        dim=scene.particles.dim, l0=scene.particles.l0, rho=ph.rho, nu=ph.nu,
+        gravity=tuple(ph.gravity) if ph.gravity else (),
+        re_nd_ratio=n.re_nd, re_grad_ratio=n.re_grad, re_lap_ratio=n.re_lap, beta=n.beta,
+        surface_count_ratio=n.surface_count_ratio, source=n.source,
+        source_gradient=n.source_gradient, pressure_gradient=n.pressure_gradient,
+        gamma=n.gamma, compressibility=n.compressibility, clamp_negative=n.clamp_negative,
+        cg_tol=n.cg_tol, cg_max_iter=n.cg_max_iter, guard=n.guard, collision=n.collision,
+        collision_ratio=n.collision_ratio, restitution=n.restitution, dt=n.dt, courant=n.courant,
+    )
+
+
+def _solid_region(w, l0, dummy_default):
+    """(outer_lo, outer_hi, hollow_lo, hollow_hi) of a wall item: the solid is outer - hollow."""
+    lo = np.array(w.lo)
+    hi = np.array(w.hi)
+    if w.type == "box":
+        return lo, hi, None, None
+    layers = w.wall_layers + (w.dummy_layers or dummy_default)
+    olo, ohi = lo - layers * l0, hi + layers * l0
+    hlo, hhi = lo.copy(), hi.copy()
+    if w.open_top:
+        ohi[-1] = hi[-1]
+        hhi[-1] = np.inf
+    return olo, ohi, hlo, hhi
+
+
+def _overlap(alo, ahi, blo, bhi, tol):
+    return bool(np.all(np.minimum(ahi, bhi) - np.maximum(alo, blo) > tol))
+
+
+def _inside(alo, ahi, blo, bhi, tol):
+    return bool(np.all(alo >= blo - tol) and np.all(ahi <= bhi + tol))
+
+
+def check_geometry(scene: Scene):
+    """Fluid blocks must not overlap walls or each other; everything lies in the domain."""
+    l0 = scene.particles.l0
+    tol = 1e-9 * l0
+    path = scene.source_path or scene.name
+    dummy = builder.default_dummy_layers(scene.numerics.re_nd)
+    for i, f in enumerate(scene.fluid):
+        flo, fhi = np.array(f.lo), np.array(f.hi)
+        for j, g in enumerate(scene.fluid[:i]):
+            if _overlap(flo, fhi, np.array(g.lo), np.array(g.hi), tol):
+                raise SceneError(f"{path}: fluid[{i}] overlaps fluid[{j}]")
+        for j, w in enumerate(scene.wall):
+            olo, ohi, hlo, hhi = _solid_region(w, l0, dummy)
+            if not _overlap(flo, fhi, olo, ohi, tol):
+                continue
+            clo, chi = np.maximum(flo, olo), np.minimum(fhi, ohi)
+            if hlo is None or not _inside(clo, chi, hlo, hhi, tol):
+                raise SceneError(f"{path}: fluid[{i}] (lo={f.lo}, hi={f.hi}) overlaps wall[{j}] "
+                                 f"({w.type} lo={w.lo}, hi={w.hi} with its wall layers)")
+
+
+def build_particles(scene: Scene):
+    """(x, kind, v) of every particle of the scene, checked against the domain."""
+    check_geometry(scene)
+    l0 = scene.particles.l0
+    d = scene.particles.dim
+    dummy_default = builder.default_dummy_layers(scene.numerics.re_nd)
+    parts, vels, labels = [], [], []
+    for i, f in enumerate(scene.fluid):
+        x, k = builder.fluid_box(f.lo, f.hi, l0)
+        parts.append((x, k))
+        vels.append(np.tile(np.array(f.velocity or [0.0] * d), (len(x), 1)))
+        labels.append(f"fluid[{i}]")
+    for i, w in enumerate(scene.wall):
+        if w.type == "tank":
+            x, k = builder.tank(w.lo, w.hi, l0, w.wall_layers, w.dummy_layers or dummy_default, w.open_top)
+        else:
+            x, k = builder.solid_box(w.lo, w.hi, l0, w.wall_layers)
+        parts.append((x, k))
+        vels.append(np.zeros((len(x), d)))
+        labels.append(f"wall[{i}]")
+    path = scene.source_path or scene.name
+    lo, hi = np.array(scene.domain.lo), np.array(scene.domain.hi)
+    for (x, _), label in zip(parts, labels):
+        out = np.any((x < lo) | (x >= hi), axis=1)
+        if out.any():
+            raise SceneError(f"{path}: {label} has {int(out.sum())} particles outside the domain "
+                             f"lo={scene.domain.lo}, hi={scene.domain.hi} (e.g. at {x[out][0].tolist()})")
+    x, kind = builder.combine(*parts)
+    v = np.concatenate(vels)
+    if not (kind == FLUID).any():
+        raise SceneError(f"{path}: the fluid blocks hold no particle at l0 = {l0}")
+    return x, kind, v

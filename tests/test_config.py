@@ -1,0 +1,137 @@
+"""Scene validation: every shipped scene loads; every class of bad input names its key."""
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from taichi_mps.cli import scenes_dir
+from taichi_mps.config import SceneError, load_scene
+from taichi_mps.scene import build_particles
+
+SCENES = sorted(scenes_dir().glob("*.toml"))
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_there_are_shipped_scenes():
+    names = {p.stem for p in SCENES}
+    assert {"hydrostatic_2d", "hydrostatic_3d", "dam_break_2d", "lobovsky_2014", "dam_break_3d"} <= names
+
+
+@pytest.mark.parametrize("path", SCENES, ids=lambda p: p.stem)
+def test_shipped_scene_is_valid(path):
+    scene = load_scene(path)
+    x, kind, v = build_particles(scene)
+    assert len(x) > 100 and (kind == 0).sum() > 50
+    assert scene.name == path.stem
+    for p in scene.probe:
+        assert p.name
+
+
+BASE = """
+[particles]
+dim = 2
+l0 = 0.05
+[domain]
+lo = [-0.5, -0.5]
+hi = [1.5, 1.5]
+[[fluid]]
+lo = [0.0, 0.0]
+hi = [0.5, 0.5]
+[[wall]]
+type = "tank"
+lo = [0.0, 0.0]
+hi = [1.0, 1.0]
+"""
+
+BAD = [
+    ('[numerics]\nsource = "divergance"', 'numerics.source = "divergance": expected one of pnd, divergence, mixed'),
+    ("[numerics]\nsourse = 'pnd'", "unknown key 'numerics.sourse'; did you mean 'source'?"),
+    ("[numerics]\ndt = -1.0", "numerics.dt = -1.0: expected a number > 0.0"),
+    ('[numerics]\ndt = "fast"', "numerics.dt = \"fast\": expected a number"),
+    ("[numerics]\nbeta = 1.5", "numerics.beta = 1.5: expected a number > 0.0 and <= 1.0"),
+    ("[numerics]\ncollision = 1", "numerics.collision = 1: expected true or false"),
+    ("[run]\nend_time = nan", "run.end_time = nan: expected a finite number"),
+    ("[physics]\ngravity = [0.0, -9.81, 0.0]", "physics.gravity = [0.0, -9.81, 0.0]: expected an array of 2 numbers"),
+    ("[[probe]]\nname = 'p'\nkind = 'pressure'", "probe[0].position: required for a pressure probe"),
+    ("[[probe]]\nname = 'p'\nkind = 'preasure'", "probe[0].kind = \"preasure\": expected one of pressure"),
+    ("[[fluid]]\nlo = [0.6, 0.0]\nhi = [0.9, 0.4]\n[[fluid]]\nlo = [0.7, 0.0]\nhi = [0.8, 0.2]",
+     "fluid[2] overlaps fluid[1]"),
+    ("[[fluid]]\nlo = [0.9, 0.0]\nhi = [1.1, 0.4]", "fluid[1] (lo=[0.9, 0.0], hi=[1.1, 0.4]) overlaps wall[0]"),
+    ("[[fluid]]\nlo = [0.6, 0.0]\nhi = [0.63, 0.4]", "fluid[1]: box lo=[0.6, 0.0], hi=[0.63, 0.4] is thinner"),
+    ("[[fluid]]\nlo = [0.6, 0.0]\nhi = [0.72, 0.4]", "fluid[1]: size 0.12 along axis 0 is 2.4 particle spacings"),
+    ("[[fluid]]\nlo = [0.6, 1.6]\nhi = [0.8, 1.8]", "fluid[1] has 16 particles outside the domain"),
+]
+
+
+def scene_file(tmp_path, text, name="x.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+@pytest.mark.parametrize("extra, message", BAD, ids=[m[:40] for _, m in BAD])
+def test_bad_scene_is_rejected_with_key_path(tmp_path, extra, message):
+    path = scene_file(tmp_path, BASE + "\n" + extra + "\n")
+    with pytest.raises(SceneError) as err:
+        build_particles(load_scene(path))
+    text = str(err.value)
+    assert text.startswith(str(path) + ":"), text
+    assert message in text, text
+
+
+def test_l0_must_be_positive(tmp_path):
+    path = scene_file(tmp_path, BASE.replace("l0 = 0.05", "l0 = 0.0"))
+    with pytest.raises(SceneError, match=r"particles\.l0 = 0\.0: expected a number > 0\.0"):
+        load_scene(path)
+
+
+def test_syntax_and_encoding_errors(tmp_path):
+    with pytest.raises(SceneError, match="TOML syntax error"):
+        load_scene(scene_file(tmp_path, "[particles\n"))
+    p = tmp_path / "bin.toml"
+    p.write_bytes(b"\xff\xfe[particles]")
+    with pytest.raises(SceneError, match="not UTF-8"):
+        load_scene(p)
+    with pytest.raises(SceneError, match="cannot read"):
+        load_scene(tmp_path / "missing.toml")
+
+
+def test_overrides_are_validated_like_the_file(tmp_path):
+    path = scene_file(tmp_path, BASE)
+    s = load_scene(path, ["numerics.source=pnd", "numerics.gamma=0.3", "fluid.0.hi=[0.4, 0.4]"])
+    assert s.numerics.source == "pnd" and s.numerics.gamma == 0.3 and s.fluid[0].hi == [0.4, 0.4]
+    with pytest.raises(SceneError, match='numerics.source = "pndd": expected one of'):
+        load_scene(path, ["numerics.source=pndd"])
+    with pytest.raises(SceneError, match="unknown key 'numerics.gama'; did you mean 'gamma'"):
+        load_scene(path, ["numerics.gama=0.1"])
+    with pytest.raises(SceneError, match="expected KEY.PATH=VALUE"):
+        load_scene(path, ["numerics.source"])
+
+
+def cli(*args, cwd=None, timeout=300):
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    return subprocess.run([sys.executable, "-m", "taichi_mps", *args], capture_output=True, text=True,
+                          cwd=cwd, env=env, timeout=timeout)
+
+
+@pytest.mark.parametrize("extra, message", BAD[:3] + BAD[-4:-2], ids=lambda v: str(v)[:30])
+def test_cli_exits_2_with_message_and_no_traceback(tmp_path, extra, message):
+    path = scene_file(tmp_path, BASE + "\n" + extra + "\n")
+    out = cli(str(path), "--no-render", "--out", str(tmp_path / "o"))
+    assert out.returncode == 2, out.stderr
+    assert message in out.stderr
+    assert "Traceback" not in out.stderr
+
+
+@pytest.mark.parametrize("args, message", [
+    (["no_such_scene"], "no such file and no shipped scene"),
+    (["hydrostatic_2d", "--set", "numerics.source=xyz"], "numerics.source"),
+    (["hydrostatic_2d", "--end-time", "-1"], "expected a positive number"),
+    (["hydrostatic_2d", "--precision", "f16"], "invalid choice"),
+])
+def test_cli_bad_arguments_exit_2(tmp_path, args, message):
+    out = cli(*args, "--out", str(tmp_path / "o"))
+    assert out.returncode == 2, out.stderr
+    assert message in out.stderr and "Traceback" not in out.stderr
