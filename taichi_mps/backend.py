@@ -17,6 +17,13 @@ PRECISIONS = ("f32", "f64")
 
 _current = None  # the dict returned by init()
 _generation = 0
+_before_reset = []  # callables run before ti.reset (e.g. closing the GGUI window)
+
+
+def on_reset(fn):
+    """Register ``fn`` to run before :func:`reset` tears the Taichi runtime down."""
+    if fn not in _before_reset:
+        _before_reset.append(fn)
 
 
 class BackendError(RuntimeError):
@@ -95,6 +102,8 @@ def reset() -> None:
     that compare precisions in one process, never for use while simulations are alive.
     """
     global _current, _generation
+    for fn in list(_before_reset):
+        fn()
     if _current is not None or _taichi_already_initialised():
         ti.reset()
     _current = None
@@ -120,6 +129,16 @@ def is_initialised() -> bool:
 def np_real():
     """The numpy dtype matching the chosen precision."""
     return np.float64 if current()["precision"] == "f64" else np.float32
+
+
+def dtype_for(purpose: str):
+    """Taichi dtype of non-physics buffers: ``"vertex"`` is f32 (GGUI's vertex buffers
+    are f32 whatever the simulation precision); ``"real"`` is the chosen precision."""
+    if purpose == "vertex":
+        return ti.f32
+    if purpose == "real":
+        return ti.f64 if current()["precision"] == "f64" else ti.f32
+    raise ValueError(purpose)
 
 
 def eps() -> float:

@@ -112,23 +112,30 @@ def cmd_run(argv):
     backend.init(arch=args.arch, precision=args.precision)
     from .runner import STATUS_EXIT, Runner
 
-    renderer = None
-    if not args.no_render:
-        renderer = _make_renderer(scene, out, args.renderer)
-    runner = Runner(scene, out, renderer=renderer, resume=args.resume, overwrite=args.overwrite,
+    runner = Runner(scene, out, resume=args.resume, overwrite=args.overwrite,
                     quiet=args.quiet, frame_every=args.frame_every, checkpoint_every=args.checkpoint_every)
+    if not args.no_render:
+        from .render import make_renderer
+
+        if args.frame_every is not None:
+            scene.render.frame_interval = args.frame_every
+        runner.renderer = make_renderer(scene, out, args.renderer, runner.sim.state.capacity)
     summary = runner.execute()
+    _auto_plot(out, args.quiet)
     if not args.quiet or summary["status"] != "completed":
         _report(summary, out)
     return STATUS_EXIT.get(summary["status"], 1)
 
 
-def _make_renderer(scene, out, which):
+def _auto_plot(out, quiet):
+    """Plot the probes when matplotlib (the [plot] extra) is installed; skip otherwise."""
+    from .render.plots import PlotsUnavailable, plot_run
+
     try:
-        from .render import make_renderer
-    except ImportError:  # the rendering layer is optional until it lands
-        return None
-    return make_renderer(scene, out, which)
+        plot_run(out)
+    except PlotsUnavailable:
+        if not quiet:
+            print("note: pip install 'taichi_mps[plot]' to plot the probes automatically", file=sys.stderr)
 
 
 def _report(summary, out):
@@ -146,7 +153,9 @@ def main(argv=None):
     argv = list(sys.argv[1:] if argv is None else argv)
     from .config import SceneError
 
+    from .render import RenderError
     from .runner import RunError
+
     try:
         if argv and argv[0] in SUBCOMMANDS:
             cmd, rest = argv[0], argv[1:]
@@ -157,7 +166,7 @@ def main(argv=None):
         from . import render as _render
 
         return _render.main(cmd, rest)
-    except (SceneError, RunError, UsageError) as exc:
+    except (SceneError, RunError, RenderError, UsageError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
 

@@ -141,6 +141,7 @@ class Render:
     range: Optional[List[float]] = spec(None, kind=list, optional=True, doc="[min, max]; default auto")
     show_dummy: bool = spec(False, kind=bool)
     fps: int = spec(30, kind=int, lo=1, hi=240)
+    video: str = spec("mp4", kind=str, choices=("mp4", "gif", "none"))
     camera: Optional[Camera] = spec(None, kind=Camera, optional=True)
 
 
@@ -315,10 +316,6 @@ def _check_semantics(s: Scene, c: _Checker):
     r = s.render.range
     if r is not None and (len(r) != 2 or not r[0] < r[1]):
         c.bad("render.range", r, "[min, max] with min < max")
-    for name in ("output_interval", "snapshot_interval", "checkpoint_interval"):
-        v = getattr(s.run, name)
-        if v > s.run.end_time:
-            c.bad(f"run.{name}", v, f"<= run.end_time = {s.run.end_time}")
 
 
 # ---- loading -------------------------------------------------------------------------------

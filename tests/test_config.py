@@ -110,8 +110,9 @@ def test_overrides_are_validated_like_the_file(tmp_path):
         load_scene(path, ["numerics.source"])
 
 
-def cli(*args, cwd=None, timeout=300):
+def cli(*args, cwd=None, timeout=600, env_extra=None):
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env.update(env_extra or {})
     return subprocess.run([sys.executable, "-m", "taichi_mps", *args], capture_output=True, text=True,
                           cwd=cwd, env=env, timeout=timeout)
 
