@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 DEFAULT_SCENE = "dam_break_2d"
-SUBCOMMANDS = ("run", "render", "plot")
+SUBCOMMANDS = ("run", "render", "plot", "bench")
 
 
 def scenes_dir() -> Path:
@@ -145,6 +145,10 @@ def _report(summary, out):
             f"CG {s['cg_iterations']['mean']:.1f} it/step (max {s['cg_iterations']['max']}), "
             f"{s['removed_particles']} removed; outputs in {out}")
     print(line, file=sys.stderr)
+    if s["status"] == "diverged":
+        print(f"\nThe run diverged: {s['reason']}.\nEverything up to the last good state is saved in "
+              f"{out} (probes.csv, summary.json, frames and video so far); the last good checkpoint is "
+              f"{s.get('last_checkpoint')}.", file=sys.stderr)
     if s["status"] == "interrupted":
         print(f"resume with: python -m taichi_mps {s['scene_file']} --resume {out}", file=sys.stderr)
 
@@ -163,6 +167,10 @@ def main(argv=None):
             cmd, rest = "run", argv
         if cmd == "run":
             return cmd_run(rest)
+        if cmd == "bench":
+            from . import bench
+
+            return bench.main(rest)
         from . import render as _render
 
         return _render.main(cmd, rest)

@@ -96,6 +96,7 @@ class Numerics:
                                    doc="default 1e-9 (f64) / 1e-6 (f32)")
     cg_max_iter: int = spec(2000, kind=int, lo=1, hi=10**7)
     guard: float = spec(1.0e-3, kind=float, lo=0.0, hi=1.0)
+    pair_weights: bool = spec(True, kind=bool, doc="store PPE weights per pair: ~5x faster CG in 3D, ~2.4 KB/particle")
     collision: bool = spec(False, kind=bool)
     collision_ratio: float = spec(0.5, kind=float, lo=0.0, lo_open=True, hi=1.0)
     restitution: float = spec(0.2, kind=float, lo=0.0, hi=1.0)
@@ -107,6 +108,23 @@ class Run:
     output_interval: float = spec(0.01, kind=float, lo=0.0, lo_open=True, doc="probes.csv row interval")
     snapshot_interval: float = spec(0.0, kind=float, lo=0.0, doc="ParaView snapshots; 0: off")
     checkpoint_interval: float = spec(0.0, kind=float, lo=0.0, doc="0: off")
+
+
+POLICIES = ("stop", "warn")
+
+
+@dataclass
+class Health:
+    nonfinite: str = spec("stop", kind=str, choices=POLICIES, doc="NaN/Inf in x, u or p")
+    courant: str = spec("stop", kind=str, choices=POLICIES)
+    courant_limit: float = spec(1.0, kind=float, lo=0.0, lo_open=True, doc="max |u| dt / l0")
+    move: str = spec("stop", kind=str, choices=POLICIES)
+    max_move: float = spec(1.0, kind=float, lo=0.0, lo_open=True, doc="largest displacement per step, in l0")
+    cg: str = spec("stop", kind=str, choices=POLICIES)
+    cg_failures: int = spec(5, kind=int, lo=1, doc="consecutive unconverged solves")
+    lost: str = spec("stop", kind=str, choices=POLICIES)
+    lost_fraction: float = spec(0.01, kind=float, lo=0.0, hi=1.0, doc="of the initial fluid")
+    retries: int = spec(4, kind=int, lo=0, hi=20, doc="dt halvings per step with adaptive dt")
 
 
 PROBE_KINDS = ("pressure", "surface_height", "surface_median", "water_level", "front",
@@ -158,10 +176,12 @@ class Scene:
     run: Run = spec(None, kind=Run, optional=True)
     probe: List[Probe] = spec([], kind=(list, Probe))
     render: Render = spec(None, kind=Render, optional=True)
+    health: Health = spec(None, kind=Health, optional=True)
     source_path: str = field(default="", metadata=dict(internal=True))
 
     def __post_init__(self):
-        for name, cls in (("physics", Physics), ("numerics", Numerics), ("run", Run), ("render", Render)):
+        for name, cls in (("physics", Physics), ("numerics", Numerics), ("run", Run), ("render", Render),
+                          ("health", Health)):
             if getattr(self, name) is None:
                 setattr(self, name, cls())
 

@@ -18,9 +18,9 @@ import numpy as np
 import taichi as ti
 
 from . import backend
+from .scan import BLOCK as _SCAN_BLOCK
+from .scan import exclusive_scan
 from .state import REMOVED, ParticleState
-
-_SCAN_BLOCK = 256
 
 
 @ti.data_oriented
@@ -126,24 +126,9 @@ class NeighbourGrid(backend.FieldOwner):
 
     @ti.kernel
     def _scan(self):
-        nc = self.ncell_total[None]
-        nb = (nc + _SCAN_BLOCK - 1) // _SCAN_BLOCK
-        for b in range(nb):
-            s = 0
-            for c in range(b * _SCAN_BLOCK, ti.min((b + 1) * _SCAN_BLOCK, nc)):
-                self.cell_start[c] = s
-                s += self.cell_count[c]
-            self.block_sum[b] = s
-        ti.loop_config(serialize=True)
-        for b in range(nb):
-            if b > 0:
-                self.block_sum[b] += self.block_sum[b - 1]
-        for c in range(nc):
-            b = c // _SCAN_BLOCK
-            if b > 0:
-                self.cell_start[c] += self.block_sum[b - 1]
+        exclusive_scan(self.cell_count, self.cell_start, self.block_sum, self.ncell_total[None])
+        for c in range(self.ncell_total[None]):
             self.cell_count[c] = 0  # reused as the scatter cursor
-        self.cell_start[nc] = self.block_sum[nb - 1]
         self.removed_total[None] += self.removed_now[None]
 
     @ti.kernel

@@ -4,8 +4,8 @@ The operator is any data-oriented object with (SPlisHSPlasH-style: a matvec and 
 
 * ``op.active[i]`` -- 1 where row i is an unknown, 0 elsewhere (those entries stay 0);
 * ``op.diag[i]``   -- the diagonal of the operator (the Jacobi preconditioner);
-* ``op.apply(x, i)`` -- a ``ti.func`` returning ``(A x)_i`` by a neighbour loop, reading
-  ``x`` only at active rows.
+* ``op.apply(x, i)`` -- a ``ti.func`` returning ``(A x)_i`` by a neighbour loop; entries
+  of ``x`` at inactive rows are held at exactly 0, so it may read them.
 
 ``A`` must be symmetric positive definite on the active rows.
 
@@ -14,8 +14,8 @@ The whole iteration runs on the device: one kernel launch performs ``batch`` CG 
 and once it passes the remaining iterations of the batch leave the iterate untouched.  The
 host reads a single flag per batch.  Dot products are reduced in fixed chunks whose sums
 are added serially, so a solve gives the same bits run after run whatever the thread
-schedule.  On the CPU backend the cheap O(N) loops (axpys, dot products) run serially:
-measured here, dispatching a parallel task costs more than the work.
+schedule.  On the CPU backend every loop of the iteration runs serially: measured here,
+dispatching a parallel task costs more than it saves (BENCHMARKS.md).
 """
 from dataclasses import dataclass
 
@@ -39,11 +39,15 @@ class SolveInfo:
 class PCG(backend.FieldOwner):
     """Workspace (r, z, d, q and scalars) for vectors of length ``capacity``."""
 
-    def __init__(self, capacity: int, batch: int = 8):
+    def __init__(self, capacity: int, batch: int = 8, serial_matvec=None):
         self.capacity = int(capacity)
         self.batch = int(batch)
         self.nchunks = (self.capacity + _CHUNK - 1) // _CHUNK
-        self.serial_cheap = backend.current()["device_arch"] in ("x64", "arm64")
+        cpu = backend.current()["device_arch"] in ("x64", "arm64")
+        self.serial_cheap = cpu
+        # Measured on the 2-core machine (BENCHMARKS.md): a serial matvec beats the
+        # parallel one at every size tried, 584 to 23,552 particles.
+        self.serial_matvec = cpu if serial_matvec is None else bool(serial_matvec)
         fb = self._open_fields()
         self.r = ti.field(float)
         self.z = ti.field(float)
@@ -73,6 +77,10 @@ class PCG(backend.FieldOwner):
 
     @ti.kernel
     def _start(self, op: ti.template(), x: ti.template(), b: ti.template(), tol: float, max_it: ti.i32):
+        # inactive rows (Dirichlet, dummy, removed) hold exactly 0 before anything reads x
+        for i in range(self.capacity):
+            if not op.active[i]:
+                x[i] = 0.0
         for c in range(self.nchunks):
             s_rz = 0.0
             s_rr = 0.0
@@ -109,15 +117,12 @@ class PCG(backend.FieldOwner):
             self.it[None] = 0
             self.max_it[None] = max_it
             self.done[None] = 1 if (r <= tol * tol * bb or max_it <= 0) else 0
-        # inactive rows (Dirichlet, dummy, removed) hold exactly 0
-        for i in range(self.capacity):
-            if not op.active[i]:
-                x[i] = 0.0
 
     @ti.kernel
     def _iterate(self, op: ti.template(), x: ti.template()):
         for _k in ti.static(range(self.batch)):
             # q = A d and d.q
+            ti.loop_config(serialize=self.serial_matvec)
             for c in range(self.nchunks):
                 if not self.done[None]:
                     s = 0.0

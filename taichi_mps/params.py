@@ -39,6 +39,7 @@ class SolverParams:
     cg_tol: Optional[float] = None     # None: 1e-9 in f64, 1e-6 in f32
     cg_max_iter: int = 2000
     guard: float = 1.0e-3              # det C / (tr C/d)^d below which eq. (17) falls back to (1)
+    pair_weights: bool = True          # keep PPE weights per neighbour pair: faster CG, more memory
     # collision model (Koshizuka's), off by default
     collision: bool = False
     collision_ratio: float = 0.5

@@ -31,10 +31,17 @@ SOURCES = ("pnd", "divergence", "mixed")
 class PressureSystem(backend.FieldOwner):
     """PPE rows of one state: ``active``, ``diag``, ``rhs``, ``surface`` and the matvec."""
 
-    def __init__(self, state, grid, p):
-        """``p`` is a :class:`SolverParams`-like object (radii, constants, switches)."""
+    def __init__(self, state, grid, nb, p, store_weights=True):
+        """``p`` is a :class:`SolverParams`; ``nb`` the neighbour structure the operators
+        use (the per-step list, or the grid itself); ``grid`` orders the anchoring sweeps.
+
+        With ``store_weights`` the Laplacian weight of every (unknown, unknown) pair is
+        kept per list entry, so each CG matvec is a gather-multiply; without, the weights
+        are recomputed from positions at every matvec (less memory: 3D at scale)."""
         self.state = state
         self.grid = grid
+        self.nb = nb
+        self.store_weights = bool(store_weights) and hasattr(nb, "nbr")
         self.dim = state.dim
         self.capacity = state.capacity
         self.re_lap = p.re_lap
@@ -58,6 +65,9 @@ class PressureSystem(backend.FieldOwner):
         self.changed = ti.field(ti.i32)
         self.n_unanchored = ti.field(ti.i32)
         fb.place(self.changed, self.n_unanchored)
+        if self.store_weights:
+            self.w_pair = ti.field(float)
+            fb.dense(ti.i, nb.max_entries).place(self.w_pair)
         self._close_fields()
 
     # ---- free surface and diagonal -------------------------------------------------------
@@ -73,7 +83,7 @@ class PressureSystem(backend.FieldOwner):
                 if self.state.n[i] < self.beta_n0:
                     surf = 1
                 if ti.static(self.count_min > 0):
-                    if operators.neighbour_count(self.grid, i, self.re_nd, M_ALL) < self.count_min:
+                    if operators.neighbour_count(self.nb, i, self.re_nd, M_ALL) < self.count_min:
                         surf = 1
                 act = 1 - surf
             self.surface[i] = surf
@@ -82,14 +92,29 @@ class PressureSystem(backend.FieldOwner):
             dg = 0.0
             if self.active[i]:
                 acc = ti.Struct(s=0.0)
-                self.grid.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
-                                             ti.static(self._diag_body()), acc)
+                self.nb.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
+                                           ti.static(self._diag_body()), acc)
+                if ti.static(self.store_weights):
+                    self._store_pair_weights(i)
                 dg = self.lap_coef * acc.s + self.compressibility * self.rho / (dt * dt)
                 if dg <= 0.0:
                     # no fluid or wall neighbour at all: nothing to solve, p = 0
                     self.active[i] = 0
                     self.surface[i] = 1
             self.diag[i] = dg
+
+    @ti.func
+    def _store_pair_weights(self, i):
+        # weight of each list entry in the matvec: nonzero only for unknown neighbours
+        # within the Laplacian radius (Dirichlet ones sit on the diagonal alone)
+        k0, k1 = self.nb.solve_entries(i)
+        for k in range(k0, k1):
+            j = self.nb.nbr[k]
+            w = 0.0
+            if self.active[j]:
+                rij = self.state.x[j] - self.state.x[i]
+                w = weight(rij.norm(), self.re_lap)
+            self.w_pair[k] = w
 
     def _diag_body(self):
         re = self.re_lap
@@ -106,8 +131,8 @@ class PressureSystem(backend.FieldOwner):
             lab = 0
             if self.active[i]:
                 acc = ti.Struct(s=0)
-                self.grid.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
-                                             ti.static(self._touch_body()), acc)
+                self.nb.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
+                                           ti.static(self._touch_body()), acc)
                 lab = 1 if acc.s > 0 else 0
             self.label[i] = lab
 
@@ -128,8 +153,8 @@ class PressureSystem(backend.FieldOwner):
             i = self.grid.sorted_ids[n - 1 - s if reverse else s]
             if self.active[i] and self.label[i] == 0:
                 acc = ti.Struct(s=0)
-                self.grid.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
-                                             ti.static(self._reach_body()), acc)
+                self.nb.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
+                                           ti.static(self._reach_body()), acc)
                 if acc.s > 0:
                     self.label[i] = 1
                     self.changed[None] = 1
@@ -160,8 +185,8 @@ class PressureSystem(backend.FieldOwner):
             i = self.grid.sorted_ids[n - 1 - s if reverse else s]
             if self.active[i] and self.label[i] < 0:
                 acc = ti.Struct(s=self.label[i])
-                self.grid.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
-                                             ti.static(self._label_body()), acc)
+                self.nb.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
+                                           ti.static(self._label_body()), acc)
                 if acc.s < self.label[i]:
                     self.label[i] = acc.s
                     self.changed[None] = 1
@@ -213,7 +238,7 @@ class PressureSystem(backend.FieldOwner):
             b = 0.0
             if self.active[i]:
                 if ti.static(mode != "pnd"):
-                    div = operators.divergence(self.grid, i, self.state.v, self.re_grad, self.n0_grad,
+                    div = operators.divergence(self.nb, i, self.state.v, self.re_grad, self.n0_grad,
                                                M_SOLVE, corrected, self.guard)
                     b += self.rho / dt * div
                 if ti.static(mode != "divergence"):
@@ -224,10 +249,17 @@ class PressureSystem(backend.FieldOwner):
     @ti.func
     def apply(self, x: ti.template(), i):
         """(A x)_i: diagonal times x_i minus the unknown neighbours' weighted values."""
-        acc = ti.Struct(s=0.0)
-        self.grid.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
-                                     ti.static(self._offdiag_body(x)), acc)
-        return self.diag[i] * x[i] - self.lap_coef * acc.s
+        s = 0.0
+        if ti.static(self.store_weights):
+            k0, k1 = self.nb.solve_entries(i)
+            for k in range(k0, k1):
+                s += self.w_pair[k] * x[self.nb.nbr[k]]
+        else:
+            acc = ti.Struct(s=0.0)
+            self.nb.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
+                                       ti.static(self._offdiag_body(x)), acc)
+            s = acc.s
+        return self.diag[i] * x[i] - self.lap_coef * s
 
     def _offdiag_body(self, x):
         re = self.re_lap

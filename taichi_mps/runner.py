@@ -30,7 +30,8 @@ from .io import probes_csv
 from .io.atomic import write_json
 from .io.vtk import write_pvd, write_vtp
 from .probes import make_probes
-from .scene import build_particles, solver_params
+from .health import HealthPolicy, likely_fix
+from .scene import build_particles, count_particles, estimate_bytes, solid_regions, solver_params
 from .simulation import Simulation
 from .state import FLUID, Kind
 
@@ -77,9 +78,14 @@ class Runner:
         self.checkpoint_every = scene.run.checkpoint_interval if checkpoint_every is None else checkpoint_every
         resume_file = self._resolve_resume(resume) if resume else None
         self._prepare_dir(overwrite, resume_file is not None)
-        x, kind, v = build_particles(scene)
         self.params = solver_params(scene)
-        self.sim = Simulation(x, kind, self.params, scene.domain.lo, scene.domain.hi, v=v)
+        _check_memory(scene, count_particles(scene), self.params)
+        x, kind, v = build_particles(scene)
+        self.sim = Simulation(x, kind, self.params, scene.domain.lo, scene.domain.hi, v=v,
+                              solids=solid_regions(scene))
+        self.policy = HealthPolicy(scene.health, adaptive=self.params.courant > 0,
+                                   n_fluid0=int((kind == FLUID).sum()))
+        self.warnings = []
         self.counts = {k.name.lower(): int((kind == k).sum()) for k in Kind if k != Kind.REMOVED}
         self.probes = make_probes(scene, x, kind)
         self.table = probes_csv.ProbeTable(os.path.join(self.out, "probes.csv"), [p.name for p in self.probes])
@@ -213,6 +219,7 @@ class Runner:
             "unconverged_solves": sim.unconverged,
             "removed_particles": sim.removed,
             "frames": self.frames,
+            "warnings": self.warnings,
             "probes": {p.name: p.describe() for p in self.probes},
             "config": scene_to_dict(self.scene),
             "resumed_from": getattr(self, "resumed_from", None),
@@ -239,13 +246,41 @@ class Runner:
         try:
             self._outputs(out_s, snap_s, frame_s, None)
             eps = 1e-9 * max(1.0, self.end_time)
+            retry_dt = None
+            dt_cap = math.inf  # after a retry, dt grows back to the chosen one by 1.2x a step
             while sim.time < self.end_time - eps and not stop["flag"]:
-                dt = min(sim.choose_dt(), self.end_time - sim.time)
+                dt = retry_dt if retry_dt is not None else min(sim.choose_dt(), dt_cap)
+                dt = min(dt, self.end_time - sim.time)
                 info = sim.step(dt)
+                verdict = self.policy.judge(info, info.health, sim.removed, dt)
+                for w in verdict.warnings:
+                    self.warnings.append(f"step {sim.steps}, t = {sim.time:.6g} s: {w}")
+                    if not self.quiet:
+                        print(f"warning: {self.warnings[-1]}", file=self.stream, flush=True)
+                if verdict.action == "retry":
+                    sim.undo()
+                    retry_dt = verdict.dt
+                    continue
+                if retry_dt is not None:
+                    dt_cap = retry_dt
+                elif dt_cap < math.inf:
+                    dt_cap = dt_cap * 1.2 if dt_cap * 1.2 < sim.choose_dt() else math.inf
+                retry_dt = None
+                if verdict.action == "stop":
+                    bad_step, bad_t = sim.steps, sim.time
+                    if verdict.undo:
+                        sim.undo()  # keep the last good state
+                    else:
+                        self._outputs(out_s, snap_s, frame_s, ckpt_s, dt)
+                    self.status = "diverged"
+                    self.reason = (f"{verdict.reason} at step {bad_step} (t = {bad_t:.6g} s); "
+                                   f"likely fix: {likely_fix(verdict.reason)}")
+                    break
                 self.cg_max = max(self.cg_max, info.solve.iterations)
                 self._outputs(out_s, snap_s, frame_s, ckpt_s, dt)
                 progress.update()
-            self.status = "interrupted" if stop["flag"] else "completed"
+            if self.status != "diverged":
+                self.status = "interrupted" if stop["flag"] else "completed"
             if stop["flag"]:
                 self.reason = f"interrupted by the user at t = {sim.time:.6g} s (step {sim.steps})"
         finally:
@@ -277,6 +312,31 @@ class Runner:
             self._frame(snap)
         if want[3]:
             self._checkpoint(snap)
+
+
+def _check_memory(scene, n, params):
+    need = estimate_bytes(n, scene.particles.dim, params.pair_weights, backend.current()["precision"])
+    avail = _available_memory()
+    if avail is not None and need > 0.9 * avail:
+        raise RunError(f"{scene.source_path or scene.name}: {n:,} particles need about {need / 2**30:.1f} GiB "
+                       f"of memory, {avail / 2**30:.1f} GiB is available; use a coarser particles.l0, "
+                       f"a smaller domain, or numerics.pair_weights = false")
+
+
+def _available_memory():
+    if backend.current()["device_arch"] == "cuda":
+        return None  # device memory: Taichi's own allocator reports the failure
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError):
+        return None
 
 
 def _main_thread():

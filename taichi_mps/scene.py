@@ -21,7 +21,7 @@ def solver_params(scene: Scene) -> SolverParams:
         surface_count_ratio=n.surface_count_ratio, source=n.source,
         source_gradient=n.source_gradient, pressure_gradient=n.pressure_gradient,
         gamma=n.gamma, compressibility=n.compressibility, clamp_negative=n.clamp_negative,
-        cg_tol=n.cg_tol, cg_max_iter=n.cg_max_iter, guard=n.guard, collision=n.collision,
+        cg_tol=n.cg_tol, cg_max_iter=n.cg_max_iter, guard=n.guard, pair_weights=n.pair_weights, collision=n.collision,
         collision_ratio=n.collision_ratio, restitution=n.restitution, dt=n.dt, courant=n.courant,
     )
 
@@ -102,3 +102,43 @@ def build_particles(scene: Scene):
     if not (kind == FLUID).any():
         raise SceneError(f"{path}: the fluid blocks hold no particle at l0 = {l0}")
     return x, kind, v
+
+
+def solid_regions(scene: Scene):
+    """(outer_lo, outer_hi, hollow_lo, hollow_hi) of every wall item, for leak detection."""
+    l0 = scene.particles.l0
+    dummy = builder.default_dummy_layers(scene.numerics.re_nd)
+    return [_solid_region(w, l0, dummy) for w in scene.wall]
+
+
+def count_particles(scene: Scene) -> int:
+    """Particles the scene will have, from the boxes alone (nothing is built)."""
+    l0 = scene.particles.l0
+    dummy = builder.default_dummy_layers(scene.numerics.re_nd)
+
+    def cells(lo, hi):
+        return np.floor((np.asarray(hi) - np.asarray(lo)) / l0 + 1e-6).astype(np.int64)
+
+    total = 0
+    for f in scene.fluid:
+        total += int(np.prod(cells(f.lo, f.hi)))
+    for w in scene.wall:
+        inner = cells(w.lo, w.hi)
+        if w.type == "box":
+            total += int(np.prod(inner))
+            continue
+        layers = w.wall_layers + (w.dummy_layers or dummy)
+        outer = inner + 2 * layers
+        if w.open_top:
+            outer[-1] = inner[-1] + layers
+        total += int(np.prod(outer) - np.prod(inner))
+    return total
+
+
+def estimate_bytes(n_particles: int, dim: int, pair_weights: bool, precision: str) -> int:
+    """Device memory a simulation of n particles needs (measured per-particle sizes of
+    BENCHMARKS.md, f64; halved reals for f32), with a 20% margin."""
+    per = {(2, True): 830, (2, False): 600, (3, True): 2370, (3, False): 910}[(dim, bool(pair_weights))]
+    if precision == "f32":
+        per = int(per * 0.6)
+    return int(1.2 * per * n_particles)

@@ -12,11 +12,14 @@ import numpy as np
 
 from . import backend
 from .grid import NeighbourGrid
+from .health import HealthCheck, HealthReport
 from .linalg import PCG, SolveInfo
+from .nlist import NeighbourList
 from .params import SolverParams
 from .pressure import PressureSystem
 from .state import ParticleState
 from .step import StepKernels
+from .weights import lattice_constants
 
 
 @dataclass
@@ -29,6 +32,11 @@ class StepInfo:
     solve: SolveInfo
     removed: int
     pinned: int
+    health: Optional[HealthReport] = None
+
+
+def _no_timer(phase):
+    pass
 
 
 class Simulation:
@@ -37,7 +45,10 @@ class Simulation:
     Particles leaving ``[domain_lo, domain_hi)`` are removed and counted.
     """
 
-    def __init__(self, x, kind, params: SolverParams, domain_lo, domain_hi, v=None, capacity=None):
+    def __init__(self, x, kind, params: SolverParams, domain_lo, domain_hi, v=None, capacity=None,
+                 solids=()):
+        """``solids``: wall regions (outer_lo, outer_hi, hollow_lo, hollow_hi) inside which a
+        fluid particle has leaked through a wall; it is then removed and counted."""
         backend.current()  # init() must have run
         x = np.asarray(x, np.float64)
         if x.ndim != 2 or x.shape[1] != params.dim:
@@ -49,57 +60,119 @@ class Simulation:
         self.state = ParticleState(capacity or len(x), self.dim)
         self.state.load(x, kind, v=v)
         self.grid = NeighbourGrid(self.state, domain_lo, domain_hi, params.re_max)
-        self.ppe = PressureSystem(self.state, self.grid, params)
-        self.kernels = StepKernels(self.state, self.grid, params)
-        self.pcg = PCG(self.state.capacity)
+        # Room for every neighbour within re_max at 1.5x the ideal lattice's count (2x in
+        # 2D, where it is cheap); a denser crowd grows the list (see _grow).
+        ideal = lattice_constants(self.dim, params.l0, params.re_max).count
+        self._make_workers(int(self.state.capacity * ideal * (2.0 if self.dim == 2 else 1.5)) + 64)
         self.time = 0.0
         self.steps = 0
         self.removed = 0
         self.last: Optional[StepInfo] = None
         self.cg_iterations_total = 0
         self.unconverged = 0
+        self.health = HealthCheck(self.state, params.l0, solids)
+        self._saved = None
         # Particles outside the domain at start are removed now, not in the middle of a step.
         self.removed += self.grid.build()
 
+    def _make_workers(self, entries: int):
+        """The neighbour list and everything that reads it (rebuilt when the list grows)."""
+        p = self.params
+        for old in ("pcg", "kernels", "ppe", "nlist"):
+            if hasattr(self, old):
+                getattr(self, old).release()
+        self.nlist = NeighbourList(self.state, self.grid, p.re_max, entries)
+        self.ppe = PressureSystem(self.state, self.grid, self.nlist, p, store_weights=p.pair_weights)
+        self.kernels = StepKernels(self.state, self.grid, self.nlist, p)
+        self.pcg = PCG(self.state.capacity)
+
+    def rebuild_neighbours(self) -> int:
+        """Grid and neighbour list at the current positions; returns particles removed."""
+        removed = self.grid.build()
+        self._build_list()
+        return removed
+
+    def _build_list(self):
+        need = self.nlist.build()
+        if need > self.nlist.max_entries:
+            import warnings
+
+            warnings.warn(f"neighbour list grown from {self.nlist.max_entries} to {int(need * 1.25)} "
+                          f"entries (particles crowded beyond the reserve); kernels recompile once")
+            self._make_workers(int(need * 1.25) + 64)
+            self.nlist.build()
+
     # ---- time step -----------------------------------------------------------------------
     def choose_dt(self) -> float:
-        """Fixed dt, or with courant > 0: min(dt, C l0/max|u|, viscous bound)."""
+        """Fixed dt, or with courant > 0: min(dt, C l0/max|u|, C sqrt(l0/|g|), viscous bound).
+
+        The gravity term is the usual force criterion: it bounds the first steps from rest,
+        where max|u| = 0 says nothing."""
         p = self.params
         dt = p.dt
         if p.courant > 0:
             vmax = self.kernels.max_speed()
             if vmax > 0:
                 dt = min(dt, p.courant * p.l0 / vmax)
+            g = math.sqrt(sum(c * c for c in p.gravity))
+            if g > 0:
+                dt = min(dt, p.courant * math.sqrt(p.l0 / g))
             if p.nu > 0:
                 dt = min(dt, p.viscous_number * p.l0 ** 2 / p.nu)
         return dt
 
-    def step(self, dt: Optional[float] = None) -> StepInfo:
-        """Advance one semi-implicit step (see :mod:`step` for the sequence)."""
+    def step(self, dt: Optional[float] = None, timer=None) -> StepInfo:
+        """Advance one semi-implicit step (see :mod:`step` for the sequence).
+
+        ``timer``, if given, is called as ``timer(phase)`` after each phase (the benchmark
+        synchronises the device there); ``None`` in normal runs.
+        """
         p = self.params
         dt = self.choose_dt() if dt is None else float(dt)
         k = self.kernels
+        mark = timer or _no_timer
+        self.health.save()
+        self._saved = (self.time, self.steps, self.removed, self.cg_iterations_total, self.unconverged, self.last)
         removed = self.grid.build()
+        mark("grid")
         k.explicit(dt)
         if p.collision:
             k.collision(dt)
+        mark("explicit")
         # r* differs from r by up to C*l0: rebuild so every radius is searched exactly
-        removed += self.grid.build()
+        removed += self.rebuild_neighbours()
+        k = self.kernels  # (rebuilt if the list grew)
+        mark("grid")
         k.number_density()
         self.ppe.mark_rows(dt)
         pinned = self.ppe.anchor()
+        mark("density_surface")
         self.ppe.source(dt, p.source, p.source_gradient == "corrected", p.gamma)
+        mark("ppe_source")
         info = self.pcg.solve(self.ppe, self.state.p, self.ppe.rhs, self.tol, p.cg_max_iter)
+        mark("cg")
         if p.clamp_negative:
             k.clamp_negative()
         k.correct(dt)
+        mark("pressure_gradient")
+        health = self.health.check(dt)
+        removed += health.leaked
         self.time += dt
         self.steps += 1
         self.removed += removed
         self.cg_iterations_total += info.iterations
         self.unconverged += 0 if info.converged else 1
-        self.last = StepInfo(self.steps, self.time, dt, info, removed, pinned)
+        self.last = StepInfo(self.steps, self.time, dt, info, removed, pinned, health)
         return self.last
+
+    def undo(self):
+        """Return to the state at the start of the last step (the last good state)."""
+        if self._saved is None:
+            raise RuntimeError("no step to undo")
+        self.health.restore()
+        (self.time, self.steps, self.removed, self.cg_iterations_total, self.unconverged,
+         self.last) = self._saved
+        self._saved = None
 
     def run(self, until: float, callback: Optional[Callable[["Simulation", StepInfo], None]] = None):
         """Step until ``time >= until`` (the last step is shortened to land on it)."""
@@ -117,5 +190,5 @@ class Simulation:
 
     def release(self):
         """Free every field now (also done when the object is garbage-collected)."""
-        for obj in (self.pcg, self.kernels, self.ppe, self.grid, self.state):
+        for obj in (self.pcg, self.kernels, self.ppe, self.nlist, self.health, self.grid, self.state):
             obj.release()

@@ -18,9 +18,12 @@ from .state import FLUID, M_ALL, M_SOLVE, REMOVED
 
 @ti.data_oriented
 class StepKernels(backend.FieldOwner):
-    def __init__(self, state, grid, p):
+    def __init__(self, state, grid, nb, p):
+        """``grid`` serves the explicit part (positions r^n); ``nb`` -- the per-step list
+        built at r*, or the grid -- serves number density and the pressure gradient."""
         self.state = state
         self.grid = grid
+        self.nb = nb
         self.dim = state.dim
         self.capacity = state.capacity
         self.nu = p.nu
@@ -97,7 +100,7 @@ class StepKernels(backend.FieldOwner):
             k = self.state.kind[i]
             nd = 0.0
             if k != REMOVED:
-                nd = operators.number_density(self.grid, i, self.re_nd, M_ALL)
+                nd = operators.number_density(self.nb, i, self.re_nd, M_ALL)
             self.state.n[i] = nd
 
     @ti.kernel
@@ -112,7 +115,7 @@ class StepKernels(backend.FieldOwner):
         for i in range(self.capacity):
             a = ti.Vector.zero(float, self.dim)
             if self.state.kind[i] == FLUID:
-                g = operators.pressure_gradient(self.grid, i, self.state.p, self.re_grad, self.n0_grad,
+                g = operators.pressure_gradient(self.nb, i, self.state.p, self.re_grad, self.n0_grad,
                                                 M_SOLVE, self.corrected_force, self.guard)
                 a = -g / self.rho
             self.acc[i] = a

@@ -13,8 +13,9 @@ K = 160  # room for every neighbour in these tests
 class Collector:
     """Writes each particle's neighbour ids (as the grid visits them) into a field."""
 
-    def __init__(self, grid):
+    def __init__(self, grid, nb=None):
         self.grid = grid
+        self.nb = nb or grid
         self.ids = ti.field(ti.i32, shape=(grid.capacity, K))
         self.cnt = ti.field(ti.i32, shape=grid.capacity)
 
@@ -24,8 +25,8 @@ class Collector:
             n = 0
             if self.grid.state.kind[i] != REMOVED:
                 acc = ti.Struct(n=0)
-                self.grid.for_each_neighbour(i, self.grid.state.x[i], re, mask,
-                                             ti.static(self._body_for(self)), acc)
+                self.nb.for_each_neighbour(i, self.grid.state.x[i], re, mask,
+                                           ti.static(self._body_for(self)), acc)
                 n = acc.n
             self.cnt[i] = n
 
@@ -117,3 +118,51 @@ def test_prefix_sum_over_many_blocks(f64):
         members = ids[start[c]:start[c + 1]]
         assert sorted(members) == members.tolist()  # sorted within the cell: fixed sum order
         assert set(members) == set(np.flatnonzero(ci[:, 0] + 40 * ci[:, 1] == c))
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_neighbour_list_matches_brute_force(dim, f64):
+    from taichi_mps.nlist import NeighbourList
+
+    rng = np.random.default_rng(21)
+    n = 700
+    x = rng.uniform(0, 1, (n, dim))
+    kind = rng.choice([FLUID, WALL, DUMMY], n).astype(np.int32)
+    state = ParticleState(n, dim)
+    state.load(x, kind)
+    re = 0.15 if dim == 2 else 0.2
+    grid = NeighbourGrid(state, np.zeros(dim), np.ones(dim), re)
+    grid.build()
+    small = NeighbourList(state, grid, re, 10)
+    need = small.build()
+    assert need > 10  # too small: reports what it needs and fills nothing
+    nl = NeighbourList(state, grid, re, need)
+    assert nl.build() == need
+    col = Collector(grid, nl)
+    for mask in (M_ALL, M_FLUID):
+        col.collect(re, mask)
+        assert col.lists() == brute(x, kind, re, mask)
+        col.collect(0.6 * re, mask)  # a smaller radius filters the list
+        assert col.lists() == brute(x, kind, 0.6 * re, mask)
+    # fluid and wall entries come first in each particle's row
+    ns, st, nbr = nl.n_solve.to_numpy(), nl.start.to_numpy(), nl.nbr.to_numpy()
+    for i in range(0, n, 37):
+        row = kind[nbr[st[i]:st[i + 1]]]
+        assert np.all(row[: ns[i]] != DUMMY) and np.all(row[ns[i]:] == DUMMY)
+
+
+def test_simulation_grows_an_undersized_list(f64):
+    import warnings
+
+    from helpers import make_sim, tank_2d
+
+    case = tank_2d(l0=0.05, dt=1e-3)
+    ref, sim = make_sim(case), make_sim(case)
+    sim._make_workers(50)  # far too small
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        sim.step()
+    assert any("neighbour list grown" in str(m.message) for m in w)
+    assert sim.nlist.max_entries > 50
+    ref.step()
+    assert np.array_equal(sim.state.x.to_numpy(), ref.state.x.to_numpy())

@@ -50,7 +50,7 @@ def test_pcg_matches_dense_solve(dim, f64):
     x[kind == FLUID] += rng.uniform(-0.1, 0.1, (int((kind == FLUID).sum()), dim)) * p.l0
     sim = Simulation(x, kind, p.with_(cg_tol=1e-13), lo, hi)
     dt = 1e-3
-    sim.grid.build()
+    sim.rebuild_neighbours()
     sim.kernels.number_density()
     sim.ppe.mark_rows(dt)
     assert sim.ppe.anchor() == 0
@@ -84,7 +84,7 @@ def test_closed_box_without_free_surface_is_anchored(f64):
     x, kind = builder.combine(fluid, walls)
     p = SolverParams(dim=2, l0=l0, source="pnd")
     sim = Simulation(x, kind, p, [-0.3, -0.3], [0.6, 0.6])
-    sim.grid.build()
+    sim.rebuild_neighbours()
     sim.kernels.number_density()
     sim.ppe.mark_rows(1e-3)
     assert sim.ppe.surface.to_numpy()[kind != 2].sum() == 0  # no Dirichlet row at all

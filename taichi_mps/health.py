@@ -1,0 +1,221 @@
+"""Health of a step, checked on the device, and the policies that act on it.
+
+After every step one reduction kernel reports: non-finite positions, velocities or
+pressures; the Courant number max|u| dt / l0; the largest displacement of a particle in the
+step (in l0); fluid particles found inside a solid wall region (leaked through a wall:
+removed and counted).  The :class:`~taichi_mps.simulation.Simulation` keeps the state at
+the start of each step on the device, so a bad step can be undone: retried with a smaller
+dt (adaptive dt) or reported with the last good state intact.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+import taichi as ti
+
+from . import backend
+from .state import FLUID, REMOVED
+
+
+@dataclass
+class HealthReport:
+    nonfinite: int          # particles with a NaN/Inf position, velocity or pressure
+    first_bad: int          # the lowest such particle id (-1: none)
+    courant: float          # max |u| dt / l0 over fluid
+    max_move: float         # largest displacement this step, in l0
+    fastest: int            # the particle that moved most
+    leaked: int             # fluid particles removed this step for being inside a wall
+
+
+@ti.data_oriented
+class HealthCheck(backend.FieldOwner):
+    """``solids``: list of (outer_lo, outer_hi, hollow_lo, hollow_hi) wall regions (hollow
+    None for a solid box) -- a fluid particle in outer minus hollow has crossed a wall."""
+
+    def __init__(self, state, l0, solids=()):
+        self.state = state
+        self.capacity = state.capacity
+        self.dim = state.dim
+        self.l0 = float(l0)
+        self.solids = []
+        big = 1e30
+        for olo, ohi, hlo, hhi in solids:
+            hlo = np.full(self.dim, big) if hlo is None else np.maximum(np.asarray(hlo, float), -big)
+            hhi = np.full(self.dim, -big) if hhi is None else np.minimum(np.asarray(hhi, float), big)
+            self.solids.append(tuple(tuple(float(c) for c in v) for v in (olo, ohi, hlo, hhi)))
+        fb = self._open_fields()
+        self.x_prev = ti.Vector.field(self.dim, float)
+        self.v_prev = ti.Vector.field(self.dim, float)
+        self.p_prev = ti.field(float)
+        self.k_prev = ti.field(ti.i32)
+        fb.dense(ti.i, self.capacity).place(self.x_prev, self.v_prev, self.p_prev, self.k_prev)
+        self.nonfinite = ti.field(ti.i32)
+        self.first_bad = ti.field(ti.i32)
+        self.vmax = ti.field(float)
+        self.move = ti.field(float)
+        self.fastest = ti.field(ti.i32)
+        self.leaked = ti.field(ti.i32)
+        fb.place(self.nonfinite, self.first_bad, self.vmax, self.move, self.fastest, self.leaked)
+        self._close_fields()
+
+    @ti.kernel
+    def save(self):
+        """Keep the state at the start of a step (for retries and the last good state)."""
+        for i in range(self.capacity):
+            self.x_prev[i] = self.state.x[i]
+            self.v_prev[i] = self.state.v[i]
+            self.p_prev[i] = self.state.p[i]
+            self.k_prev[i] = self.state.kind[i]
+
+    @ti.kernel
+    def restore(self):
+        for i in range(self.capacity):
+            self.state.x[i] = self.x_prev[i]
+            self.state.v[i] = self.v_prev[i]
+            self.state.p[i] = self.p_prev[i]
+            self.state.kind[i] = self.k_prev[i]
+
+    @ti.func
+    def _in_solid(self, xi):
+        hit = False
+        for b in ti.static(self.solids):
+            inside_outer = True
+            inside_hollow = True
+            for k in ti.static(range(self.dim)):
+                if not (xi[k] > b[0][k] and xi[k] < b[1][k]):
+                    inside_outer = False
+                if not (xi[k] > b[2][k] and xi[k] < b[3][k]):
+                    inside_hollow = False
+            if inside_outer and not inside_hollow:
+                hit = True
+        return hit
+
+    @ti.kernel
+    def _check(self):
+        self.nonfinite[None] = 0
+        self.first_bad[None] = self.capacity
+        self.vmax[None] = 0.0
+        self.move[None] = 0.0
+        self.leaked[None] = 0
+        for i in range(self.capacity):
+            k = self.state.kind[i]
+            if k != REMOVED:
+                x = self.state.x[i]
+                v = self.state.v[i]
+                s = x.sum() + v.sum() + self.state.p[i]
+                # NaN fails every comparison; Inf - Inf is NaN
+                if not (s - s == 0.0):
+                    ti.atomic_add(self.nonfinite[None], 1)
+                    ti.atomic_min(self.first_bad[None], i)
+                elif k == FLUID:
+                    ti.atomic_max(self.vmax[None], v.norm())
+                    ti.atomic_max(self.move[None], (x - self.x_prev[i]).norm())
+                    if ti.static(len(self.solids) > 0):
+                        if self._in_solid(x):
+                            self.state.kind[i] = REMOVED
+                            ti.atomic_add(self.leaked[None], 1)
+        # the particle that moved most (a second pass keeps the result deterministic)
+        self.fastest[None] = -1
+        for i in range(self.capacity):
+            if self.state.kind[i] == FLUID:
+                if (self.state.x[i] - self.x_prev[i]).norm() == self.move[None]:
+                    ti.atomic_max(self.fastest[None], i)
+
+    def check(self, dt: float) -> HealthReport:
+        self._check()
+        bad = int(self.nonfinite[None])
+        return HealthReport(
+            nonfinite=bad, first_bad=int(self.first_bad[None]) if bad else -1,
+            courant=float(self.vmax[None]) * dt / self.l0, max_move=float(self.move[None]) / self.l0,
+            fastest=int(self.fastest[None]), leaked=int(self.leaked[None]))
+
+
+@dataclass
+class Verdict:
+    action: str            # "ok" | "retry" | "stop"
+    reason: str = ""
+    dt: float = 0.0        # the dt to retry with
+    warnings: tuple = ()
+    undo: bool = True      # stop: the step's state is bad, go back to the last good one
+
+
+class HealthPolicy:
+    """Applies the scene's ``[health]`` policies to one step's report.
+
+    Defaults: non-finite values stop the run; a Courant number above the limit, with
+    adaptive dt, undoes the step and retries it at half the dt (bounded), else stops; a
+    displacement above ``max_move`` l0 does the same; ``cg_failures`` consecutive
+    unconverged solves stop; losing more than ``lost_fraction`` of the fluid stops.
+    """
+
+    def __init__(self, cfg, adaptive: bool, n_fluid0: int):
+        self.cfg = cfg
+        self.adaptive = adaptive
+        self.n_fluid0 = max(int(n_fluid0), 1)
+        self.cg_streak = 0
+        self.retries = 0
+        self.warned = set()
+
+    def judge(self, info, health: HealthReport, removed_total: int, dt: float) -> Verdict:
+        c = self.cfg
+        warnings = []
+
+        def trouble(policy, reason, shrink=False, undo=True):
+            if shrink and self.adaptive and self.retries < c.retries:
+                self.retries += 1
+                return Verdict("retry", reason, dt=dt * 0.5)
+            if policy == "stop":
+                return Verdict("stop", reason, undo=undo)
+            key = reason.split(" ")[0:2]  # one warning per kind of trouble, not per step
+            key = " ".join(key)
+            if key not in self.warned:
+                self.warned.add(key)
+                warnings.append(reason)
+            return None
+
+        if health.nonfinite:
+            v = trouble(c.nonfinite, f"non-finite values: {health.nonfinite} particles have a NaN or Inf "
+                                     f"position, velocity or pressure (first: particle {health.first_bad})",
+                        shrink=True)
+            if v:
+                return v
+        if health.courant > c.courant_limit:
+            v = trouble(c.courant, f"Courant number {health.courant:.3g} above the limit {c.courant_limit:g} "
+                                   f"(dt = {dt:.3g} s)", shrink=True)
+            if v:
+                return v
+        if health.max_move > c.max_move:
+            v = trouble(c.move, f"particle {health.fastest} moved {health.max_move:.3g} l0 in one step "
+                                f"(limit {c.max_move:g} l0)", shrink=True)
+            if v:
+                return v
+        self.cg_streak = 0 if info.solve.converged else self.cg_streak + 1
+        if self.cg_streak >= c.cg_failures:
+            v = trouble(c.cg, f"the pressure solve did not converge in {self.cg_streak} consecutive steps "
+                              f"(last: {info.solve.iterations} iterations, relative residual "
+                              f"{info.solve.residual:.3g})")
+            if v:
+                return v
+        if removed_total > c.lost_fraction * self.n_fluid0:
+            v = trouble(c.lost, f"{removed_total} particles lost (left the domain or crossed a wall), more than "
+                                f"{100 * c.lost_fraction:g}% of the {self.n_fluid0} fluid particles",
+                        undo=False)  # a sound state: the particles really left
+            if v:
+                return v
+        self.retries = 0
+        return Verdict("ok", warnings=tuple(warnings))
+
+
+FIXES = {
+    "non-finite": "reduce dt (or numerics.courant), check the scene for overlapping particles",
+    "Courant": "reduce dt, or set numerics.courant (e.g. 0.2) for an adaptive time step",
+    "particle": "reduce dt or numerics.courant; a particle squeezed between walls also does this",
+    "the pressure solve": "raise numerics.cg_max_iter or numerics.cg_tol, or reduce dt",
+    "lost": "enlarge [domain], close the tank, or raise health.lost_fraction if the splash is expected",
+}
+
+
+def likely_fix(reason: str) -> str:
+    for key, fix in FIXES.items():
+        if reason.startswith(key) or key in reason.split(" ")[0:3]:
+            return fix
+    return "reduce dt"

@@ -1,0 +1,106 @@
+"""Per-step neighbour list (CSR): the neighbours of every particle within one radius.
+
+Built once per step from the grid, after the explicit move, and then used by every later
+operator of the step (number density, free surface, PPE source, the PCG matvec, pressure
+gradient) through the same ``for_each_neighbour`` interface as the grid, so the operators
+do not know which one they get.  It saves scanning the 3^d cell block (in 2D about three
+candidates per real neighbour) at every one of the hundred-odd CG iterations.
+
+Entries are stored in the grid's visiting order (cells in a fixed order, ids sorted within
+each cell), so sums over the list are reproducible.  The capacity is fixed; ``build``
+returns the number of entries needed and the owner grows the list when it overflows.
+"""
+import taichi as ti
+
+from . import backend
+from .scan import BLOCK, exclusive_scan
+from .state import M_ALL, M_DUMMY, M_SOLVE, REMOVED
+
+
+@ti.data_oriented
+class NeighbourList(backend.FieldOwner):
+    def __init__(self, state, grid, radius: float, max_entries: int):
+        self.state = state
+        self.grid = grid
+        self.dim = state.dim
+        self.capacity = state.capacity
+        self.radius = float(radius)
+        self.max_entries = int(max_entries)
+        fb = self._open_fields()
+        self.count = ti.field(ti.i32)
+        self.n_solve = ti.field(ti.i32)
+        fb.dense(ti.i, self.capacity).place(self.count, self.n_solve)
+        self.start = ti.field(ti.i32)
+        fb.dense(ti.i, self.capacity + 1).place(self.start)
+        self.block_sum = ti.field(ti.i32)
+        fb.dense(ti.i, (self.capacity + BLOCK) // BLOCK + 1).place(self.block_sum)
+        self.nbr = ti.field(ti.i32)
+        fb.dense(ti.i, self.max_entries).place(self.nbr)
+        self._close_fields()
+
+    def _count_body(self):
+        @ti.func
+        def body(i, j, rij, r, acc: ti.template()):
+            acc.n += 1
+        return body
+
+    def _fill_body(self):
+        @ti.func
+        def body(i, j, rij, r, acc: ti.template()):
+            if acc.k < self.max_entries:
+                self.nbr[acc.k] = j
+            acc.k += 1
+        return body
+
+    @ti.kernel
+    def _count(self) -> ti.i32:
+        for i in range(self.capacity):
+            n = 0
+            if self.state.kind[i] != REMOVED:
+                acc = ti.Struct(n=0)
+                self.grid.for_each_neighbour(i, self.state.x[i], self.radius, M_ALL,
+                                             ti.static(self._count_body()), acc)
+                n = acc.n
+            self.count[i] = n
+        exclusive_scan(self.count, self.start, self.block_sum, self.capacity)
+        return self.start[self.capacity]
+
+    @ti.kernel
+    def _fill(self):
+        # fluid and wall neighbours first, then dummies: the PPE reads only the first part
+        for i in range(self.capacity):
+            if self.state.kind[i] != REMOVED:
+                acc = ti.Struct(k=self.start[i])
+                self.grid.for_each_neighbour(i, self.state.x[i], self.radius, M_SOLVE,
+                                             ti.static(self._fill_body()), acc)
+                self.n_solve[i] = acc.k - self.start[i]
+                self.grid.for_each_neighbour(i, self.state.x[i], self.radius, M_DUMMY,
+                                             ti.static(self._fill_body()), acc)
+
+    def build(self) -> int:
+        """Rebuild from the grid; returns the entries needed (> max_entries: not filled)."""
+        total = int(self._count())
+        if total <= self.max_entries:
+            self._fill()
+        return total
+
+    @ti.func
+    def for_each_neighbour(self, i, xi, re, mask: ti.template(), body: ti.template(), acc: ti.template()):
+        """Same contract as :meth:`NeighbourGrid.for_each_neighbour`; ``re <= radius``."""
+        for k in range(self.start[i], self.start[i + 1]):
+            j = self.nbr[k]
+            if (mask >> self.state.kind[j]) & 1:
+                rij = self.state.x[j] - xi
+                r2 = rij.dot(rij)
+                if r2 < re * re and r2 > 0.0:
+                    body(i, j, rij, ti.sqrt(r2), acc)
+
+    @ti.func
+    def entries(self, i):
+        """(first, end) of particle i's entries, for loops that keep per-entry data."""
+        return self.start[i], self.start[i + 1]
+
+    @ti.func
+    def solve_entries(self, i):
+        """(first, end) of the fluid and wall entries of particle i (they come first)."""
+        return self.start[i], self.start[i] + self.n_solve[i]
