@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 DEFAULT_SCENE = "dam_break_2d"
-SUBCOMMANDS = ("run", "render", "plot", "bench")
+SUBCOMMANDS = ("run", "render", "plot", "bench", "validate")
 
 
 def scenes_dir() -> Path:
@@ -171,6 +171,10 @@ def main(argv=None):
             from . import bench
 
             return bench.main(rest)
+        if cmd == "validate":
+            from . import validate
+
+            return validate.main(rest)
         from . import render as _render
 
         return _render.main(cmd, rest)

@@ -128,7 +128,7 @@ class Health:
 
 
 PROBE_KINDS = ("pressure", "surface_height", "surface_median", "water_level", "front",
-               "kinetic_energy", "fluid_count")
+               "kinetic_energy", "fluid_count", "density_error", "density_mean")
 
 
 @dataclass

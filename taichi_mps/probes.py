@@ -14,14 +14,17 @@ still water of depth H reads exactly H (fluid blocks are cell-centred lattices).
 * ``front``           leading fluid particle's distance from a back wall's inner face.
 * ``kinetic_energy``  sum 1/2 rho l0^d |u|^2 over fluid particles.
 * ``fluid_count``     fluid particles present.
+* ``density_error``   mean |n/n0 - 1| over fluid particles that are not on the free surface
+                      (n >= beta n0); ``density_mean`` the signed mean n/n0 - 1 (compression).
 """
 import numpy as np
 
 from .state import FLUID, WALL
+from .weights import lattice_constants
 
 
 class Probe:
-    def __init__(self, cfg, l0, dim, rho, x0, kind0):
+    def __init__(self, cfg, l0, dim, rho, x0, kind0, re_nd=2.1, beta=0.97):
         self.name = cfg.name
         self.kind = cfg.kind
         self.cfg = cfg
@@ -30,6 +33,8 @@ class Probe:
         self.rho = rho
         self.reference = cfg.reference
         self.index = None
+        self.n0 = lattice_constants(dim, l0, re_nd * l0).n0
+        self.beta = beta
         if cfg.kind == "pressure" and cfg.method == "nearest_wall":
             walls = np.flatnonzero(kind0 == WALL)
             if len(walls) == 0:
@@ -53,6 +58,12 @@ class Probe:
         if k == "kinetic_energy":
             v = snap["v"][fluid]
             return float(0.5 * self.rho * self.l0 ** self.dim * (v * v).sum())
+        if k in ("density_error", "density_mean"):
+            n = snap["n"][fluid] / self.n0
+            n = n[n >= self.beta]
+            if not n.size:
+                return float("nan")
+            return float(np.abs(n - 1).mean() if k == "density_error" else (n - 1).mean())
         if k == "pressure":
             if self.index is not None:
                 return float(snap["p"][self.index])
@@ -85,4 +96,6 @@ class Probe:
 
 def make_probes(scene, x0, kind0):
     ph = scene.physics
-    return [Probe(c, scene.particles.l0, scene.particles.dim, ph.rho, x0, kind0) for c in scene.probe]
+    n = scene.numerics
+    return [Probe(c, scene.particles.l0, scene.particles.dim, ph.rho, x0, kind0, n.re_nd, n.beta)
+            for c in scene.probe]

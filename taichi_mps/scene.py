@@ -105,10 +105,21 @@ def build_particles(scene: Scene):
 
 
 def solid_regions(scene: Scene):
-    """(outer_lo, outer_hi, hollow_lo, hollow_hi) of every wall item, for leak detection."""
+    """Leak-detection regions (outer_lo, outer_hi, hollow_lo, hollow_hi) of every wall item.
+
+    A fluid particle counts as having crossed a wall only once it is more than one l0 inside
+    the solid, past the first wall layer: an impact presses healthy fluid a fraction of l0
+    beyond the wall's face (measured: up to 1 mm at l0 = 5 cm on the SPHERIC obstacle)."""
     l0 = scene.particles.l0
     dummy = builder.default_dummy_layers(scene.numerics.re_nd)
-    return [_solid_region(w, l0, dummy) for w in scene.wall]
+    out = []
+    for w in scene.wall:
+        olo, ohi, hlo, hhi = _solid_region(w, l0, dummy)
+        if hlo is None:  # solid box: shrink it
+            out.append((olo + l0, ohi - l0, None, None))
+        else:            # tank: grow the hollow
+            out.append((olo, ohi, hlo - l0, hhi + l0))
+    return out
 
 
 def count_particles(scene: Scene) -> int:

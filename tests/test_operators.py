@@ -3,22 +3,19 @@ import numpy as np
 import pytest
 
 import taichi_mps as tm
+from taichi_mps.validate.gradient import block, boundary
 
 TOL_LINEAR = {"f64": 1e-10, "f32": 1e-4}
 
 
 def lattice(dim, n, l0, perturb=0.0, seed=0):
-    g = np.arange(n) * l0
-    x = np.stack(np.meshgrid(*([g] * dim), indexing="ij"), axis=-1).reshape(-1, dim)
-    if perturb:
-        x = x + np.random.default_rng(seed).uniform(-perturb, perturb, x.shape) * l0
-    return x
+    """n^dim particles at spacing l0, optionally displaced uniformly in +-perturb*l0."""
+    return block(dim, n, l0, perturb, seed)
 
 
 def boundary_mask(x, l0, depth=2.1):
     """Particles within `depth` l0 of the block's faces (their neighbourhood is cut)."""
-    lo, hi = x.min(0), x.max(0)
-    return np.any((x - lo < depth * l0) | (hi - x < depth * l0), axis=1)
+    return boundary(x, l0, depth)
 
 
 @pytest.mark.parametrize("dim", [2, 3])

@@ -111,13 +111,14 @@ def test_particle_driven_into_a_wall_is_removed_as_leaked(f64):
         scene = load_scene(tiny(pathlib.Path(d)))
     x, kind, v = build_particles(scene)
     fluid = np.flatnonzero(kind == FLUID)
-    v[fluid[0]] = [-60.0, 0.0]  # 0.12 m in one 2 ms step: through the 0.1 m thick wall shell...
-    v[fluid[1]] = [-30.0, 0.0]  # ...and 0.06 m: inside it
+    v[fluid[0]] = [-60.0, 0.0]  # 0.12 m in one 2 ms step: 0.095 m deep into the 0.2 m wall shell
+    v[fluid[1]] = [-20.0, 0.0]  # 0.04 m: 0.015 m past the face, less than l0 = 0.05 m
     sim = Simulation(x, kind, solver_params(scene), scene.domain.lo, scene.domain.hi, v=v,
                      solids=solid_regions(scene))
     info = sim.step(2e-3)
     k = sim.state.kind.to_numpy()
-    assert info.health.leaked >= 1 and k[fluid[1]] == REMOVED
+    assert info.health.leaked >= 1 and k[fluid[0]] == REMOVED
+    assert k[fluid[1]] == FLUID  # pressed against the wall, not through it: kept
     assert sim.removed == info.removed >= 1
 
 

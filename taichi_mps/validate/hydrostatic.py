@@ -1,0 +1,127 @@
+"""Hydrostatic tanks, Iribe & Nakaza §4(2) (their Figs. 6 and 7), in 3D and in 2D.
+
+Cases (same tank, resolution and dt):
+
+* case 1  -- pnd source (eq. 21 as printed, gamma = 1), standard pressure gradient
+* case 2  -- divergence source with the standard gradient (eq. 22 + eq. 1), standard force
+* case 3  -- divergence source with the corrected gradient (eq. 22 + eq. 17), standard force:
+             the paper's proposal, exactly as the paper defines it
+* case 3c -- case 3 with the corrected gradient in the pressure force as well
+* case 4  -- mixed source (divergence corrected + pnd gamma = 0.05), corrected force: the
+             project's default
+
+Table (over the last half of the run): mean, std, drift and min/max of p/rho g H at the
+bottom-centre wall particle; mean surface error in l0 (highest particle, and the median of
+column tops); mean |n/n0 - 1| of fluid particles; CG iterations per step.
+"""
+import os
+
+import numpy as np
+
+from ..cli import resolve_scene
+from ..config import load_scene
+from ..io import probes_csv
+from ..runner import Runner
+from .report import Report, pyplot
+
+CASES = {
+    "case 1": ["numerics.source=pnd", "numerics.gamma=1.0", "numerics.pressure_gradient=standard"],
+    "case 2": ["numerics.source=divergence", "numerics.source_gradient=standard",
+               "numerics.pressure_gradient=standard"],
+    "case 3": ["numerics.source=divergence", "numerics.source_gradient=corrected",
+               "numerics.pressure_gradient=standard"],
+    "case 3c": ["numerics.source=divergence", "numerics.source_gradient=corrected",
+                "numerics.pressure_gradient=corrected"],
+    "case 4": ["numerics.source=mixed", "numerics.gamma=0.05", "numerics.source_gradient=corrected",
+               "numerics.pressure_gradient=corrected"],
+}
+
+
+def setups(quick):
+    """(label, scene name, overrides, depth) of the tanks to run."""
+    if quick:
+        return [("2D", "hydrostatic_2d", ["particles.l0=0.05", "run.end_time=1.0"], 0.5),
+                ("3D", "hydrostatic_3d", ["particles.l0=1.0", "numerics.dt=0.02", "run.end_time=4.0"], 15.0)]
+    return [("2D", "hydrostatic_2d", ["run.end_time=5.0"], 0.5),
+            ("3D", "hydrostatic_3d", [], 15.0)]
+
+
+def run_case(scene_name, overrides, out_dir):
+    scene = load_scene(resolve_scene(scene_name), overrides + ["run.output_interval=0.02"])
+    from ..config import Probe
+
+    scene.probe += [Probe(name="density_error", kind="density_error"),
+                    Probe(name="density_mean", kind="density_mean")]
+    scene.render.frame_interval = 0.0
+    r = Runner(scene, out_dir, quiet=True, overwrite=True)
+    summ = r.execute()
+    return scene, probes_csv.read(os.path.join(out_dir, "probes.csv")), summ
+
+
+def statistics(scene, cols, depth):
+    t = np.array(cols["t"])
+    half = t >= t[-1] / 2
+    rho_g_h = scene.physics.rho * 9.81 * depth
+    pb = np.array(cols["p_bottom"]) / rho_g_h
+    l0 = scene.particles.l0
+    slope = np.polyfit(t[half], pb[half], 1)[0] if half.sum() > 2 else float("nan")
+    surf = (np.array(cols["surface_height"])[half] - depth) / l0
+    med = (np.array(cols["surface_median"])[half] - depth) / l0
+    dens = np.array(cols["density_error"])[half]
+    dmean = np.array(cols["density_mean"])
+    return {
+        "mean": pb[half].mean(), "std": pb[half].std(), "drift_per_s": slope,
+        "min": pb[half].min(), "max": pb[half].max(),
+        "surface_err_l0": surf.mean(), "median_err_l0": med.mean(),
+        "density_err": np.nanmean(dens), "compression_change": dmean[-1] - dmean[1] if len(dmean) > 1 else 0.0,
+        "cg_it": np.mean(cols["cg_iterations"][1:]),
+        "t": t, "pb": pb, "surface": np.array(cols["surface_height"]), "median": np.array(cols["surface_median"]),
+    }
+
+
+def run(out_dir, quick=False, plots=True, only=None):
+    rep = Report(out_dir, "Hydrostatic tanks (Iribe & Nakaza §4(2), Figs. 6-7)")
+    rep.text("Cases: " + "; ".join(f"**{k}**: " + ", ".join(v) for k, v in CASES.items()) + ".")
+    results = {}
+    for label, name, over, depth in setups(quick):
+        if only and label not in only:
+            continue
+        rows = []
+        for case, sets in CASES.items():
+            d = os.path.join(out_dir, f"{label}_{case.replace(' ', '')}")
+            scene, cols, summ = run_case(name, over + sets, d)
+            st = statistics(scene, cols, depth)
+            st["status"] = summ["status"]
+            results[(label, case)] = st
+            rows.append([case, summ["status"], f"{st['mean']:.4f}", f"{st['std']:.4f}", f"{st['drift_per_s']:+.2e}",
+                         f"{st['min']:.3f}/{st['max']:.3f}", f"{st['surface_err_l0']:+.2f}",
+                         f"{st['median_err_l0']:+.2f}", f"{st['density_err']:.4f}",
+                         f"{100 * st['compression_change']:+.2f}%", f"{st['cg_it']:.1f}"])
+        sc = load_scene(resolve_scene(name), over)
+        rep.table(f"{label} tank: l0 = {sc.particles.l0} m, dt = {sc.numerics.dt} s, {sc.run.end_time} s "
+                  f"simulated, depth {depth} m (statistics over the last half)",
+                  ["case", "status", "p/rho g H mean", "std", "drift /s", "min/max", "surface (highest) - H [l0]",
+                   "surface (median) - H [l0]", "mean abs(n/n0 - 1)", "compression change", "CG it/step"], rows)
+        if plots:
+            _plot(rep, label, depth, {c: results[(label, c)] for c in CASES})
+    rep.write()
+    return rep, results
+
+
+def _plot(rep, label, depth, res):
+    plt = pyplot()
+    if plt is None:
+        rep.text("(plots skipped: matplotlib is not installed)")
+        return
+    fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4), dpi=100)
+    for case, st in res.items():
+        a.plot(st["t"][1:], st["pb"][1:], lw=1, label=case)
+        b.plot(st["t"], st["surface"], lw=1, label=f"{case} (highest)")
+    a.axhline(1.0, color="k", ls="--", lw=1)
+    b.axhline(depth, color="k", ls="--", lw=1)
+    a.set_xlabel("t [s]"); a.set_ylabel("p / rho g H (bottom centre)"); a.legend(fontsize=8)
+    b.set_xlabel("t [s]"); b.set_ylabel("highest fluid particle [m]"); b.legend(fontsize=8)
+    a.set_ylim(0, 2)
+    fig.tight_layout()
+    rep.figure(fig, f"hydrostatic_{label}.png", f"{label}: bottom pressure and surface height")
+    plt.close(fig)

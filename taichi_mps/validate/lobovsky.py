@@ -1,0 +1,121 @@
+"""Lobovsky et al. (2014) dam break, H = 0.3 m (2D), against the measured data.
+
+Water levels at gauges H1..H4 (x = 0.300, 0.865, 1.114, 1.3625 m; the experiment's series
+1_2, 2_3, 3_3, 4_4 as compared by TNL-SPH) as h/H against T = t sqrt(g/H), and the pressure
+of sensor 1 (z = 3 mm on the downstream wall; the data are one realisation, 'peak event 5').
+Metrics: RMS of h/H over T <= 5 (before the wave reflected at the downstream wall returns),
+the impact time at sensor 1 (first T with p > 0.5 rho g H) and its peak p/rho g H.
+"""
+import os
+
+import numpy as np
+
+from ..cli import resolve_scene
+from ..config import load_scene
+from ..io import probes_csv
+from ..runner import Runner
+from .report import Report, pyplot
+
+H = 0.3
+G = 9.81
+GAUGES = {"H1": "1_2", "H2": "2_3", "H3": "3_3", "H4": "4_4"}
+CASES = {
+    "case 1 (pnd, gamma 0.2, standard force)": ["numerics.source=pnd", "numerics.gamma=0.2",
+                                               "numerics.pressure_gradient=standard",
+                                               "numerics.source_gradient=standard"],
+    "case 4 (default: mixed, corrected)": [],
+}
+T_RMS = 5.0
+IMPACT = 0.5
+
+
+def validation_dir():
+    here = os.path.dirname(os.path.abspath(__file__))
+    for base in (os.environ.get("TAICHI_MPS_VALIDATION_DATA"),
+                 os.path.join(here, "..", "..", "..", "shared", "validation"),
+                 os.path.join(here, "..", "..", "shared", "validation"),
+                 os.path.join(os.getcwd(), "..", "shared", "validation")):
+        if base and os.path.isfile(os.path.join(base, "lobovsky2014_H300_water_levels.csv")):
+            return base
+    return None
+
+
+def read_csv(path):
+    with open(path) as fh:
+        lines = [ln for ln in fh if not ln.startswith("#")]
+    head = lines[0].strip().split(",")
+    data = np.array([[float(v) for v in ln.strip().split(",")] for ln in lines[1:] if ln.strip()])
+    return {h: data[:, k] for k, h in enumerate(head)}
+
+
+def run(out_dir, quick=False, plots=True):
+    rep = Report(out_dir, "Lobovsky et al. (2014) dam break, H = 0.3 m")
+    base = validation_dir()
+    if base is None:
+        rep.text("Reference data not found (set TAICHI_MPS_VALIDATION_DATA to the folder holding "
+                 "lobovsky2014_H300_*.csv); nothing compared.")
+        rep.write()
+        return rep, {}
+    levels = read_csv(os.path.join(base, "lobovsky2014_H300_water_levels.csv"))
+    press = read_csv(os.path.join(base, "lobovsky2014_H300_pressure_event5.csv"))
+    exp_imp = float(press["T"][np.argmax(press["p_sensor1"] > IMPACT)])
+    exp_peak = float(press["p_sensor1"][press["T"] < 7].max())
+    resolutions = [0.02] if quick else [0.01, 0.005]
+    end = 1.0 if quick else 2.0
+    rows, results = [], {}
+    for l0 in resolutions:
+        for case, sets in CASES.items():
+            d = os.path.join(out_dir, f"l0_{l0:g}_{case.split(' (')[0].replace(' ', '')}")
+            scene = load_scene(resolve_scene("lobovsky_2014"),
+                               [f"particles.l0={l0}", f"run.end_time={end}"] + sets)
+            scene.render.frame_interval = 0.0
+            summ = Runner(scene, d, quiet=True, overwrite=True).execute()
+            cols = probes_csv.read(os.path.join(d, "probes.csv"))
+            T = np.array(cols["t"]) * np.sqrt(G / H)
+            row = [f"{l0:g}", case, summ["status"]]
+            for g, series in GAUGES.items():
+                sel = levels["T"] <= min(T_RMS, T[-1])
+                sim = np.interp(levels["T"][sel], T, np.array(cols[g]) / H)
+                row.append(f"{np.sqrt(((sim - levels[series][sel]) ** 2).mean()):.3f}")
+            p1 = np.array(cols["P1"]) / (1000.0 * G * H)
+            hit = np.flatnonzero(p1 > IMPACT)
+            imp = float(T[hit[0]]) if hit.size else float("nan")
+            row += [f"{imp:.3f}", f"{100 * (imp - exp_imp) / exp_imp:+.1f}%", f"{p1.max():.2f}"]
+            rows.append(row)
+            results[(l0, case)] = {"T": T, "cols": cols, "impact": imp}
+    rep.text(f"Measured sensor-1 impact (first T with p > {IMPACT} rho g H): T = {exp_imp:.3f}; "
+             f"peak p/rho g H = {exp_peak:.2f} (one realisation: peaks scatter strongly between runs).")
+    rep.table(f"RMS of h/H over T <= {T_RMS} per gauge; sensor-1 impact time and peak",
+              ["l0", "case", "status", "H1 RMS", "H2 RMS", "H3 RMS", "H4 RMS", "impact T", "impact error",
+               "peak p/rho g H"], rows)
+    if plots:
+        _plot(rep, results, levels, press)
+    rep.write()
+    return rep, results
+
+
+def _plot(rep, results, levels, press):
+    plt = pyplot()
+    if plt is None:
+        rep.text("(plots skipped: matplotlib is not installed)")
+        return
+    fig, axes = plt.subplots(1, 5, figsize=(20, 3.6), dpi=90)
+    for ax, (g, series) in zip(axes, GAUGES.items()):
+        ax.plot(levels["T"], levels[series], "k.", ms=2, label="experiment")
+        for (l0, case), r in results.items():
+            ax.plot(r["T"], np.array(r["cols"][g]) / H, lw=1, label=f"{case.split(' (')[0]}, l0={l0:g}")
+        ax.set_title(g)
+        ax.set_xlabel("t sqrt(g/H)")
+        ax.set_ylabel("h/H")
+    axes[0].legend(fontsize=7)
+    ax = axes[-1]
+    ax.plot(press["T"], press["p_sensor1"], "k-", lw=0.5, label="experiment (event 5)")
+    for (l0, case), r in results.items():
+        ax.plot(r["T"], np.array(r["cols"]["P1"]) / (1000 * G * H), lw=1, label=f"{case.split(' (')[0]}, l0={l0:g}")
+    ax.set_xlim(0, 8)
+    ax.set_title("sensor 1, z = 3 mm")
+    ax.set_xlabel("t sqrt(g/H)")
+    ax.set_ylabel("p / rho g H")
+    fig.tight_layout()
+    rep.figure(fig, "lobovsky.png", "Water levels and sensor-1 pressure")
+    plt.close(fig)

@@ -1,0 +1,58 @@
+"""Validation claims kept from regressing (fast versions; full runs are marked slow)."""
+import numpy as np
+import pytest
+
+from taichi_mps.validate import gradient, hydrostatic
+
+
+def test_gradient_targets(tmp_path, f64):
+    rep, checks = gradient.run(str(tmp_path), quick=True, plots=False)
+    by = {c[0]: c for c in checks}
+    assert float(by["corrected linear-field error, all particles, 2D + 3D, both arrangements"][1]) <= 1e-10
+    assert float(by["standard, regular, boundary max (P)"][1]) > 0.1
+    assert float(by["standard, random, interior RMS (P)"][1]) > 0.05
+    assert (tmp_path / "report.md").exists() and (tmp_path / "table_1.csv").exists()
+
+
+def test_corrected_gradient_converges_and_standard_does_not(f64):
+    """On the perturbed arrangement the standard gradient's error stays O(1) as l0 -> 0;
+    the corrected one converges at first order, so the ratio passes 10 at l0/2."""
+    errs = {}
+    for k in range(2):
+        h = 0.33 / 2 ** k
+        x = gradient.block(2, 60 * 2 ** k + 1, h, gradient.AMPLITUDE)
+        for m in ("standard", "corrected"):
+            err, edge, _ = gradient.errors(x, h, m)["v = cos r"]
+            errs[(k, m)] = np.sqrt((err[~edge] ** 2).mean())
+    assert errs[(1, "standard")] > 0.9 * errs[(0, "standard")]            # no convergence
+    assert errs[(1, "corrected")] < 0.5 * errs[(0, "corrected")]          # first order
+    assert errs[(1, "standard")] > 10 * errs[(1, "corrected")]
+
+
+@pytest.mark.slow  # the issue-5 target (3% mean and std): not met yet, see README "Validation"
+@pytest.mark.parametrize("label, scene, over, depth, until", [
+    ("2D", "hydrostatic_2d", [], 0.5, 1.0),
+    ("3D", "hydrostatic_3d", ["particles.l0=1.0", "numerics.dt=0.02"], 15.0, 4.0),
+])
+def test_default_method_is_hydrostatic(tmp_path, f64, label, scene, over, depth, until):
+    sc, cols, summ = hydrostatic.run_case(scene, over + [f"run.end_time={until}"] + hydrostatic.CASES["case 4"],
+                                          str(tmp_path))
+    st = hydrostatic.statistics(sc, cols, depth)
+    assert summ["status"] == "completed"
+    assert abs(st["mean"] - 1) < 0.03 and st["std"] < 0.03, (st["mean"], st["std"])
+    assert abs(st["median_err_l0"]) < 0.5
+
+
+@pytest.mark.slow
+def test_full_hydrostatic_report(tmp_path, f64):
+    rep, res = hydrostatic.run(str(tmp_path), quick=False, plots=False)
+    st = res[("3D", "case 4")]
+    assert abs(st["mean"] - 1) < 0.02 and st["std"] < 0.03 and abs(st["median_err_l0"]) < 0.5
+
+
+@pytest.mark.slow
+def test_full_lobovsky_report(tmp_path, f64):
+    from taichi_mps.validate import lobovsky
+
+    rep, res = lobovsky.run(str(tmp_path), quick=False, plots=False)
+    assert res
