@@ -125,6 +125,8 @@ class Health:
     lost: str = spec("stop", kind=str, choices=POLICIES)
     lost_fraction: float = spec(0.01, kind=float, lo=0.0, hi=1.0, doc="of the initial fluid")
     retries: int = spec(4, kind=int, lo=0, hi=20, doc="dt halvings per step with adaptive dt")
+    min_dt_ratio: float = spec(1e-3, kind=float, lo=0.0, hi=1.0,
+                               doc="adaptive dt below this fraction of numerics.dt: blown up")
 
 
 PROBE_KINDS = ("pressure", "surface_height", "surface_median", "water_level", "front",

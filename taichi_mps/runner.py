@@ -250,6 +250,17 @@ class Runner:
             dt_cap = math.inf  # after a retry, dt grows back to the chosen one by 1.2x a step
             while sim.time < self.end_time - eps and not stop["flag"]:
                 dt = retry_dt if retry_dt is not None else min(sim.choose_dt(), dt_cap)
+                floor = self.scene.health.min_dt_ratio * self.params.dt
+                if self.params.courant > 0 and dt < floor:
+                    # a collapsing adaptive step keeps the Courant number in bounds while the
+                    # velocities run away: the flow has blown up
+                    vmax = sim.kernels.max_speed()
+                    self.status = "diverged"
+                    self.reason = (f"the adaptive time step collapsed to {dt:.3g} s (below "
+                                   f"{self.scene.health.min_dt_ratio:g} x numerics.dt) with velocities "
+                                   f"up to {vmax:.3g} m/s at step {sim.steps} (t = {sim.time:.6g} s): the "
+                                   f"flow has blown up; likely fix: reduce numerics.dt or numerics.courant")
+                    break
                 dt = min(dt, self.end_time - sim.time)
                 info = sim.step(dt)
                 verdict = self.policy.judge(info, info.health, sim.removed, dt)

@@ -79,6 +79,15 @@ def test_warn_policy_keeps_running(tmp_path):
     assert len(s["warnings"]) == 1 and "did not converge" in s["warnings"][0]
 
 
+def test_collapsing_adaptive_dt_is_a_divergence(tmp_path):
+    # velocities so large that the Courant-limited dt falls below 1e-3 of numerics.dt
+    scene = tiny(tmp_path, "\n[[fluid]]\nlo = [0.5, 0.0]\nhi = [0.6, 0.1]\nvelocity = [0.0, 1.0e5]\n")
+    out = tmp_path / "o"
+    res = cli(str(scene), "--out", str(out), "--no-render", "--set", "numerics.courant=0.2")
+    assert res.returncode == 3, res.stderr
+    assert "time step collapsed" in summary(out)["reason"]
+
+
 def test_splash_out_of_the_domain_is_counted_then_stops(tmp_path):
     # a block thrown upwards out of an open domain: removals are counted, then the run stops
     extra = "\n[[fluid]]\nlo = [0.5, 0.0]\nhi = [0.7, 0.2]\nvelocity = [0.0, 30.0]\n"
