@@ -11,12 +11,9 @@ steps, synchronising the device after every phase to attribute time.  Cases:
   shipped SPHERIC test 2 scene) at l0 = 0.05, 0.025 (CPU) and 0.0125, 0.01 (GPU sizes).
   These use the project's default method.
 """
-import argparse
-import json
 import os
 import platform
 import resource
-import sys
 import time
 from dataclasses import dataclass
 
@@ -195,7 +192,6 @@ def select(specs):
         name, _, l0 = s.partition(":")
         hits = [c for c in CASES if c.name == name and (not l0 or abs(c.l0 - float(l0)) < 1e-12)]
         if not hits and name in {c.name for c in CASES} and l0:
-            base = next(c for c in CASES if c.name == name)
             hits = [Case(name, float(l0), mpsbasic(float(l0), 1e-3 * float(l0) / 0.025)
                          if name == "mpsbasic_2d" else scene_case(name, float(l0)))]
         if not hits:

@@ -98,7 +98,7 @@ def run_parser():
 
 def cmd_run(argv):
     args = run_parser().parse_args(argv)
-    from .config import SceneError, load_scene
+    from .config import load_scene
 
     path = resolve_scene(args.scene)
     scene = load_scene(path, args.overrides)

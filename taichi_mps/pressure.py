@@ -24,8 +24,6 @@ from . import backend, operators
 from .state import FLUID, M_ALL, M_SOLVE, WALL
 from .weights import weight
 
-SOURCES = ("pnd", "divergence", "mixed")
-
 
 @ti.data_oriented
 class PressureSystem(backend.FieldOwner):
@@ -63,8 +61,7 @@ class PressureSystem(backend.FieldOwner):
         self.label = ti.field(ti.i32)
         fb.dense(ti.i, self.capacity).place(self.active, self.surface, self.diag, self.rhs, self.label)
         self.changed = ti.field(ti.i32)
-        self.n_unanchored = ti.field(ti.i32)
-        fb.place(self.changed, self.n_unanchored)
+        fb.place(self.changed)
         if self.store_weights:
             self.w_pair = ti.field(float)
             fb.dense(ti.i, nb.max_entries).place(self.w_pair)

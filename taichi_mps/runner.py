@@ -12,7 +12,6 @@ Output folder (``renders/<scene>/`` by default)::
 Every file is written atomically.  Ctrl-C stops after the current step, flushes every
 output and writes a checkpoint.
 """
-import json
 import math
 import os
 import platform

@@ -4,7 +4,6 @@ import sys
 import pytest
 
 import taichi_mps as tm
-from taichi_mps import backend
 
 
 def test_import_has_no_side_effects():

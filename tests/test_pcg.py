@@ -8,7 +8,7 @@ from taichi_mps.simulation import Simulation
 from taichi_mps.state import FLUID, WALL
 from taichi_mps.weights import lattice_constants
 
-from helpers import make_sim, tank_2d, tank_3d
+from helpers import tank_2d, tank_3d
 
 
 def weights(x, i, re, members):

@@ -9,7 +9,6 @@ import pytest
 
 from taichi_mps.render import make_drawer
 from taichi_mps.render.ggui import ggui_available
-from taichi_mps.render.raster import RasterRenderer
 from taichi_mps.render.view import Camera3D, View2D
 
 from test_config import cli

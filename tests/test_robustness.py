@@ -298,7 +298,7 @@ def _toml_literal(v):
 
 def test_fuzzed_scenes_exit_2_or_run(tmp_path, f64):
     """Random and mutated scene files: a message and status 2, or a successful short run."""
-    hypothesis = pytest.importorskip("hypothesis")
+    pytest.importorskip("hypothesis")
     from hypothesis import HealthCheck, given, settings
     from hypothesis import strategies as st
 

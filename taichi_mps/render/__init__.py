@@ -17,7 +17,7 @@ import sys
 
 import numpy as np
 
-from ..state import DUMMY, FLUID, REMOVED, WALL
+from ..state import FLUID
 from .annotate import annotate
 from .colors import particle_colors
 from .view import Camera3D, View2D

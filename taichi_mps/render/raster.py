@@ -88,7 +88,6 @@ class RasterRenderer(backend.FieldOwner):
 
     def _upload(self, centres, radii, rgb, extra_name, extra):
         n = len(centres)
-        pad = self.capacity - n
         def full(a, shape_tail=()):
             out = np.zeros((self.capacity,) + shape_tail, a.dtype)
             out[:n] = a
