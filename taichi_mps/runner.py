@@ -247,8 +247,15 @@ class Runner:
             eps = 1e-9 * max(1.0, self.end_time)
             retry_dt = None
             dt_cap = math.inf  # after a retry, dt grows back to the chosen one by 1.2x a step
+            grow = False
             while sim.time < self.end_time - eps and not stop["flag"]:
-                dt = retry_dt if retry_dt is not None else min(sim.choose_dt(), dt_cap)
+                if retry_dt is not None:
+                    dt = retry_dt
+                else:
+                    chosen = sim.choose_dt()  # one max-speed reduction a step
+                    if grow:
+                        dt_cap = dt_cap * 1.2 if dt_cap * 1.2 < chosen else math.inf
+                    dt = min(chosen, dt_cap)
                 floor = self.scene.health.min_dt_ratio * self.params.dt
                 if self.params.courant > 0 and dt < floor:
                     # a collapsing adaptive step keeps the Courant number in bounds while the
@@ -273,8 +280,7 @@ class Runner:
                     continue
                 if retry_dt is not None:
                     dt_cap = retry_dt
-                elif dt_cap < math.inf:
-                    dt_cap = dt_cap * 1.2 if dt_cap * 1.2 < sim.choose_dt() else math.inf
+                grow = retry_dt is None and dt_cap < math.inf
                 retry_dt = None
                 if verdict.action == "stop":
                     bad_step, bad_t = sim.steps, sim.time
