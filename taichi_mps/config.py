@@ -140,6 +140,8 @@ class Probe:
     position: Optional[List[float]] = spec(None, kind="vector", optional=True, doc="pressure")
     method: str = spec("nearest_wall", kind=str, choices=("nearest_wall", "kernel"), doc="pressure")
     x: Optional[List[float]] = spec(None, kind=list, optional=True, doc="water_level: horizontal position")
+    level: str = spec("contiguous", kind=str, choices=("contiguous", "highest"),
+                      doc="water_level: top of the water column connected to the bed, or highest particle")
     wall: Optional[float] = spec(None, kind=float, optional=True, doc="front: inner face of the back wall")
     reference: Optional[float] = spec(None, kind=float, optional=True)
 

@@ -10,7 +10,11 @@ still water of depth H reads exactly H (fluid blocks are cell-centred lattices).
 * ``surface_height``  highest fluid particle (the seed paper's measure).
 * ``surface_median``  median over columns (l0-wide bins of the horizontal coordinates) of
                       each column's highest fluid particle: insensitive to single splashes.
-* ``water_level``     gauge: highest fluid particle with horizontal distance < l0 from x.
+* ``water_level``     gauge at horizontal position x, over the fluid particles within l0 of
+                      the vertical line: ``contiguous`` (default) -- the top of the column
+                      connected to the lowest of them, a vertical gap over 2 l0 ending it, so
+                      spray and a jet passing overhead do not count (what a wave gauge
+                      sees); ``highest`` -- the highest of them.
 * ``front``           leading fluid particle's distance from a back wall's inner face.
 * ``kinetic_energy``  sum 1/2 rho l0^d |u|^2 over fluid particles.
 * ``fluid_count``     fluid particles present.
@@ -88,7 +92,14 @@ class Probe:
         if k == "water_level":
             dist = np.sqrt(((xf[:, :-1] - np.asarray(self.cfg.x)) ** 2).sum(1))
             near = dist < self.l0
-            return float(xf[near, -1].max() + h) if near.any() else 0.0
+            if not near.any():
+                return 0.0
+            z = np.sort(xf[near, -1])
+            if self.cfg.level == "contiguous":
+                gaps = np.flatnonzero(np.diff(z) > 2.0 * self.l0)
+                if gaps.size:
+                    z = z[:gaps[0] + 1]
+            return float(z[-1] + h)
         if k == "front":
             return float(xf[:, 0].max() + h - self.cfg.wall)
         raise AssertionError(k)

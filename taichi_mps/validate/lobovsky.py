@@ -23,7 +23,11 @@ CASES = {
     "case 1 (pnd, gamma 0.2, standard force)": ["numerics.source=pnd", "numerics.gamma=0.2",
                                                "numerics.pressure_gradient=standard",
                                                "numerics.source_gradient=standard"],
-    "case 4 (default: mixed, corrected)": [],
+    "case 1c (pnd, gamma 0.2, corrected force)": ["numerics.source=pnd", "numerics.gamma=0.2",
+                                                 "numerics.pressure_gradient=corrected"],
+    "case 4 (default: mixed, corrected)": ["numerics.source=mixed", "numerics.gamma=0.05",
+                                          "numerics.source_gradient=corrected",
+                                          "numerics.pressure_gradient=corrected"],
 }
 T_RMS = 5.0
 IMPACT = 0.5
@@ -61,7 +65,8 @@ def run(out_dir, quick=False, plots=True):
     exp_imp = float(press["T"][np.argmax(press["p_sensor1"] > IMPACT)])
     exp_peak = float(press["p_sensor1"][press["T"] < 7].max())
     resolutions = [0.02] if quick else [0.01, 0.005]
-    end = 1.0 if quick else 2.0
+    # T <= 5 (t = 0.87 s) holds the gauge metrics and the impact; 1.2 s shows what follows
+    end = 1.0 if quick else 1.2
     rows, results = [], {}
     for l0 in resolutions:
         for case, sets in CASES.items():
