@@ -97,7 +97,7 @@ class Numerics:
     cg_max_iter: int = spec(2000, kind=int, lo=1, hi=10**7)
     guard: float = spec(1.0e-3, kind=float, lo=0.0, hi=1.0)
     pair_weights: bool = spec(True, kind=bool, doc="store PPE weights per pair: ~5x faster CG in 3D, ~2.4 KB/particle")
-    collision: bool = spec(False, kind=bool)
+    collision: bool = spec(True, kind=bool)
     collision_ratio: float = spec(0.5, kind=float, lo=0.0, lo_open=True, hi=1.0)
     restitution: float = spec(0.2, kind=float, lo=0.0, hi=1.0)
 

@@ -40,8 +40,9 @@ class SolverParams:
     cg_max_iter: int = 2000
     guard: float = 1.0e-3              # det C / (tr C/d)^d below which eq. (17) falls back to (1)
     pair_weights: bool = True          # keep PPE weights per neighbour pair: faster CG, more memory
-    # collision model (Koshizuka's), off by default
-    collision: bool = False
+    # collision model (Koshizuka's): on by default -- without it a spray particle landing on
+    # a wall at metres per second penetrates it and the step blows up (measured, README)
+    collision: bool = True
     collision_ratio: float = 0.5
     restitution: float = 0.2
     # time step: fixed dt, or adaptive with dt <= dt (as maximum) when courant > 0
