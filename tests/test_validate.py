@@ -1,4 +1,6 @@
 """Validation claims kept from regressing (fast versions; full runs are marked slow)."""
+import os
+
 import numpy as np
 import pytest
 
@@ -50,9 +52,37 @@ def test_full_hydrostatic_report(tmp_path, f64):
     assert abs(st["mean"] - 1) < 0.02 and st["std"] < 0.03 and abs(st["median_err_l0"]) < 0.5
 
 
+def test_vendored_lobovsky_data_match_the_shared_files():
+    """The copies shipped with the package are the shared reference data, values unchanged."""
+    from taichi_mps.validate import lobovsky
+
+    base = lobovsky.validation_dir()
+    if base is None or not os.path.isfile(os.path.join(base, lobovsky.PRESSURE)):
+        pytest.skip("shared reference data not present on this machine")
+    full = lobovsky.read_csv(os.path.join(base, lobovsky.PRESSURE))
+    mine = lobovsky.read_csv(os.path.join(lobovsky.DATA, lobovsky.PRESSURE_VENDORED))
+    assert np.array_equal(full["T"], mine["T"]) and np.array_equal(full["p_sensor1"], mine["p_sensor1"])
+    lv = lobovsky.read_csv(os.path.join(base, lobovsky.LEVELS))
+    lv_mine = lobovsky.read_csv(os.path.join(lobovsky.DATA, lobovsky.LEVELS))
+    assert all(np.array_equal(lv[k], lv_mine[k]) for k in lv)
+
+
+def test_lobovsky_targets_shipped_method(tmp_path, f64):
+    """The shipped Lobovsky scene's method (pnd source, corrected force) at l0 = 10 mm: gauge
+    levels within 0.1 RMS of h/H before the reflection returns, sensor-1 impact within 5%."""
+    from taichi_mps.validate import lobovsky
+
+    rep, res = lobovsky.run(str(tmp_path), quick=True, plots=False, cases=["case 1c"])
+    (m,) = res.values()
+    assert m["status"] == "completed"
+    assert max(m["rms"].values()) < 0.1, m["rms"]
+    assert abs(m["impact_error"]) < 0.05, m["impact"]
+
+
 @pytest.mark.slow
 def test_full_lobovsky_report(tmp_path, f64):
     from taichi_mps.validate import lobovsky
 
     rep, res = lobovsky.run(str(tmp_path), quick=False, plots=False)
-    assert res
+    for (l0, case), m in res.items():
+        assert max(m["rms"].values()) < 0.1 and abs(m["impact_error"]) < 0.05, (l0, case, m["rms"], m["impact"])

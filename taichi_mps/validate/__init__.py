@@ -18,6 +18,8 @@ def main(argv):
     p.add_argument("--quick", action="store_true", help="coarse, short versions (minutes)")
     p.add_argument("--out", default=os.path.join("renders", "validation"))
     p.add_argument("--only", action="append", choices=("2D", "3D"), help="hydrostatic: one tank only")
+    p.add_argument("--reuse", action="store_true",
+                   help="hydrostatic: read finished runs with the same configuration instead of rerunning")
     _backend_args(p)
     a = p.parse_args(argv)
     backend.init(arch=a.arch, precision=a.precision)
@@ -31,7 +33,7 @@ def main(argv):
         elif case == "hydrostatic":
             from . import hydrostatic as m
 
-            rep, _ = m.run(out, quick=a.quick, only=a.only)
+            rep, _ = m.run(out, quick=a.quick, only=a.only, reuse=a.reuse)
         else:
             from . import lobovsky as m
 

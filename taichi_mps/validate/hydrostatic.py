@@ -42,20 +42,43 @@ def setups(quick):
     if quick:
         return [("2D", "hydrostatic_2d", ["particles.l0=0.05", "run.end_time=1.0"], 0.5),
                 ("3D", "hydrostatic_3d", ["particles.l0=1.0", "numerics.dt=0.02", "run.end_time=4.0"], 15.0)]
-    return [("2D", "hydrostatic_2d", ["run.end_time=5.0"], 0.5),
+    return [("2D", "hydrostatic_2d", ["run.end_time=10.0"], 0.5),
             ("3D", "hydrostatic_3d", [], 15.0)]
 
 
-def run_case(scene_name, overrides, out_dir):
+def run_case(scene_name, overrides, out_dir, reuse=False):
+    """Run one case into ``out_dir``; with ``reuse``, a finished run already there with the
+    same configuration (as recorded in its summary.json) is read instead of run again."""
     scene = load_scene(resolve_scene(scene_name), overrides + ["run.output_interval=0.02"])
     from ..config import Probe
 
     scene.probe += [Probe(name="density_error", kind="density_error"),
                     Probe(name="density_mean", kind="density_mean")]
     scene.render.frame_interval = 0.0
+    if reuse:
+        done = _finished(scene, out_dir)
+        if done is not None:
+            return scene, probes_csv.read(os.path.join(out_dir, "probes.csv")), done
     r = Runner(scene, out_dir, quiet=True, overwrite=True)
     summ = r.execute()
     return scene, probes_csv.read(os.path.join(out_dir, "probes.csv")), summ
+
+
+def _finished(scene, out_dir):
+    import dataclasses
+    import json
+
+    try:
+        with open(os.path.join(out_dir, "summary.json")) as fh:
+            summ = json.load(fh)
+    except (OSError, ValueError):
+        return None
+    mine = json.loads(json.dumps(dataclasses.asdict(scene), default=str))
+    same = {k: v for k, v in mine.items() if k != "source_path"} == \
+        {k: v for k, v in summ.get("config", {}).items() if k != "source_path"}
+    if not same or summ.get("status") not in ("completed", "diverged"):
+        return None
+    return summ
 
 
 def statistics(scene, cols, depth):
@@ -79,7 +102,7 @@ def statistics(scene, cols, depth):
     }
 
 
-def run(out_dir, quick=False, plots=True, only=None):
+def run(out_dir, quick=False, plots=True, only=None, reuse=False):
     rep = Report(out_dir, "Hydrostatic tanks (Iribe & Nakaza §4(2), Figs. 6-7)")
     rep.text("Cases: " + "; ".join(f"**{k}**: " + ", ".join(v) for k, v in CASES.items()) + ".")
     results = {}
@@ -89,7 +112,7 @@ def run(out_dir, quick=False, plots=True, only=None):
         rows = []
         for case, sets in CASES.items():
             d = os.path.join(out_dir, f"{label}_{case.replace(' ', '')}")
-            scene, cols, summ = run_case(name, over + sets, d)
+            scene, cols, summ = run_case(name, over + sets, d, reuse=reuse)
             st = statistics(scene, cols, depth)
             st["status"] = summ["status"]
             results[(label, case)] = st

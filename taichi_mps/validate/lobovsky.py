@@ -6,6 +6,7 @@ of sensor 1 (z = 3 mm on the downstream wall; the data are one realisation, 'pea
 Metrics: RMS of h/H over T <= 5 (before the wave reflected at the downstream wall returns),
 the impact time at sensor 1 (first T with p > 0.5 rho g H) and its peak p/rho g H.
 """
+import gzip
 import os
 
 import numpy as np
@@ -33,65 +34,94 @@ T_RMS = 5.0
 IMPACT = 0.5
 
 
+DATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data")
+LEVELS = "lobovsky2014_H300_water_levels.csv"
+PRESSURE = "lobovsky2014_H300_pressure_event5.csv"
+PRESSURE_VENDORED = "lobovsky2014_H300_pressure_event5_sensor1.csv.gz"
+
+
 def validation_dir():
+    """The folder of the full reference CSVs: $TAICHI_MPS_VALIDATION_DATA, or a shared/validation
+    beside the checkout; None when neither holds them (the vendored copies are used then)."""
     here = os.path.dirname(os.path.abspath(__file__))
     for base in (os.environ.get("TAICHI_MPS_VALIDATION_DATA"),
                  os.path.join(here, "..", "..", "..", "shared", "validation"),
                  os.path.join(here, "..", "..", "shared", "validation"),
                  os.path.join(os.getcwd(), "..", "shared", "validation")):
-        if base and os.path.isfile(os.path.join(base, "lobovsky2014_H300_water_levels.csv")):
+        if base and os.path.isfile(os.path.join(base, LEVELS)):
             return base
     return None
 
 
+def reference_files():
+    """(water levels CSV, pressure CSV): the full files where found, else the copies shipped
+    in ``taichi_mps/validate/data`` (water levels whole; sensor 1 of the pressure file)."""
+    base = validation_dir()
+    if base is not None and os.path.isfile(os.path.join(base, PRESSURE)):
+        return os.path.join(base, LEVELS), os.path.join(base, PRESSURE)
+    return os.path.join(DATA, LEVELS), os.path.join(DATA, PRESSURE_VENDORED)
+
+
 def read_csv(path):
-    with open(path) as fh:
+    opener = gzip.open if path.endswith(".gz") else open
+    with opener(path, "rt") as fh:
         lines = [ln for ln in fh if not ln.startswith("#")]
     head = lines[0].strip().split(",")
     data = np.array([[float(v) for v in ln.strip().split(",")] for ln in lines[1:] if ln.strip()])
     return {h: data[:, k] for k, h in enumerate(head)}
 
 
-def run(out_dir, quick=False, plots=True):
+def metrics(cols, levels, exp_imp):
+    """RMS of h/H per gauge over T <= T_RMS (or the run's end), sensor-1 impact time (first
+    T with p > IMPACT rho g H), its relative error against the measured one, and the peak."""
+    T = np.array(cols["t"]) * np.sqrt(G / H)
+    rms = {}
+    for g, series in GAUGES.items():
+        sel = levels["T"] <= min(T_RMS, T[-1])
+        sim = np.interp(levels["T"][sel], T, np.array(cols[g]) / H)
+        rms[g] = float(np.sqrt(((sim - levels[series][sel]) ** 2).mean()))
+    p1 = np.array(cols["P1"]) / (1000.0 * G * H)
+    hit = np.flatnonzero(p1 > IMPACT)
+    imp = float(T[hit[0]]) if hit.size else float("nan")
+    return {"T": T, "cols": cols, "rms": rms, "impact": imp, "impact_error": (imp - exp_imp) / exp_imp,
+            "peak": float(p1.max())}
+
+
+def run(out_dir, quick=False, plots=True, cases=None):
+    """``cases``: labels ("case 1", "case 1c", "case 4") to run, default all."""
     rep = Report(out_dir, "Lobovsky et al. (2014) dam break, H = 0.3 m")
-    base = validation_dir()
-    if base is None:
-        rep.text("Reference data not found (set TAICHI_MPS_VALIDATION_DATA to the folder holding "
-                 "lobovsky2014_H300_*.csv); nothing compared.")
-        rep.write()
-        return rep, {}
-    levels = read_csv(os.path.join(base, "lobovsky2014_H300_water_levels.csv"))
-    press = read_csv(os.path.join(base, "lobovsky2014_H300_pressure_event5.csv"))
+    levels_file, press_file = reference_files()
+    levels = read_csv(levels_file)
+    press = read_csv(press_file)
+    rep.text(f"Reference data: `{levels_file}`, `{press_file}`.")
     exp_imp = float(press["T"][np.argmax(press["p_sensor1"] > IMPACT)])
     exp_peak = float(press["p_sensor1"][press["T"] < 7].max())
-    resolutions = [0.02] if quick else [0.01, 0.005]
-    # T <= 5 (t = 0.87 s) holds the gauge metrics and the impact; 1.2 s shows what follows
-    end = 1.0 if quick else 1.2
+    # the tank (1.61 m) admits l0 = 10 mm and its halves only.  T <= 5 (t = 0.87 s) holds the
+    # gauge metrics and the impact; 1.2 s shows what follows
+    resolutions = [0.01] if quick else [0.01, 0.005]
+    end = 0.9 if quick else 1.2
     rows, results = [], {}
     for l0 in resolutions:
         for case, sets in CASES.items():
+            if cases is not None and case.split(" (")[0] not in cases:
+                continue
             d = os.path.join(out_dir, f"l0_{l0:g}_{case.split(' (')[0].replace(' ', '')}")
             scene = load_scene(resolve_scene("lobovsky_2014"),
                                [f"particles.l0={l0}", f"run.end_time={end}"] + sets)
             scene.render.frame_interval = 0.0
             summ = Runner(scene, d, quiet=True, overwrite=True).execute()
             cols = probes_csv.read(os.path.join(d, "probes.csv"))
-            T = np.array(cols["t"]) * np.sqrt(G / H)
-            row = [f"{l0:g}", case, summ["status"]]
-            for g, series in GAUGES.items():
-                sel = levels["T"] <= min(T_RMS, T[-1])
-                sim = np.interp(levels["T"][sel], T, np.array(cols[g]) / H)
-                row.append(f"{np.sqrt(((sim - levels[series][sel]) ** 2).mean()):.3f}")
-            p1 = np.array(cols["P1"]) / (1000.0 * G * H)
-            hit = np.flatnonzero(p1 > IMPACT)
-            imp = float(T[hit[0]]) if hit.size else float("nan")
-            row += [f"{imp:.3f}", f"{100 * (imp - exp_imp) / exp_imp:+.1f}%", f"{p1.max():.2f}"]
-            rows.append(row)
-            results[(l0, case)] = {"T": T, "cols": cols, "impact": imp}
+            m = metrics(cols, levels, exp_imp)
+            m["status"] = summ["status"]
+            m["end"] = float(cols["t"][-1])
+            rows.append([f"{l0:g}", case, summ["status"], f"{m['end']:.3f}"]
+                        + [f"{m['rms'][g]:.3f}" for g in GAUGES]
+                        + [f"{m['impact']:.3f}", f"{100 * m['impact_error']:+.1f}%", f"{m['peak']:.2f}"])
+            results[(l0, case)] = m
     rep.text(f"Measured sensor-1 impact (first T with p > {IMPACT} rho g H): T = {exp_imp:.3f}; "
              f"peak p/rho g H = {exp_peak:.2f} (one realisation: peaks scatter strongly between runs).")
     rep.table(f"RMS of h/H over T <= {T_RMS} per gauge; sensor-1 impact time and peak",
-              ["l0", "case", "status", "H1 RMS", "H2 RMS", "H3 RMS", "H4 RMS", "impact T", "impact error",
+              ["l0", "case", "status", "t end [s]", "H1 RMS", "H2 RMS", "H3 RMS", "H4 RMS", "impact T", "impact error",
                "peak p/rho g H"], rows)
     if plots:
         _plot(rep, results, levels, press)
