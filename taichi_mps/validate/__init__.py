@@ -19,7 +19,7 @@ def main(argv):
     p.add_argument("--out", default=os.path.join("renders", "validation"))
     p.add_argument("--only", action="append", choices=("2D", "3D"), help="hydrostatic: one tank only")
     p.add_argument("--reuse", action="store_true",
-                   help="hydrostatic: read finished runs with the same configuration instead of rerunning")
+                   help="hydrostatic, lobovsky: read finished runs with the same configuration instead of rerunning")
     _backend_args(p)
     a = p.parse_args(argv)
     backend.init(arch=a.arch, precision=a.precision)
@@ -37,7 +37,7 @@ def main(argv):
         else:
             from . import lobovsky as m
 
-            rep, _ = m.run(out, quick=a.quick)
+            rep, _ = m.run(out, quick=a.quick, reuse=a.reuse)
         print(rep.markdown())
         print(f"[{case}] report: {os.path.join(out, 'report.md')}", file=sys.stderr)
     return 0

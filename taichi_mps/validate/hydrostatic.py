@@ -76,7 +76,7 @@ def _finished(scene, out_dir):
     mine = json.loads(json.dumps(dataclasses.asdict(scene), default=str))
     same = {k: v for k, v in mine.items() if k != "source_path"} == \
         {k: v for k, v in summ.get("config", {}).items() if k != "source_path"}
-    if not same or summ.get("status") not in ("completed", "diverged"):
+    if not same or summ.get("status") not in ("completed", "diverged", "interrupted"):
         return None
     return summ
 

@@ -32,6 +32,9 @@ CASES = {
 }
 T_RMS = 5.0
 IMPACT = 0.5
+# A run whose adaptive dt falls below 2% of numerics.dt (10 us at l0 = 10 mm) has blown up
+# (velocities ~100 m/s in a 2.4 m/s flow): stop it there rather than crawl on.
+MIN_DT_RATIO = 0.02
 
 
 DATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data")
@@ -87,8 +90,37 @@ def metrics(cols, levels, exp_imp):
             "peak": float(p1.max())}
 
 
-def run(out_dir, quick=False, plots=True, cases=None):
-    """``cases``: labels ("case 1", "case 1c", "case 4") to run, default all."""
+def _finished(scene, out_dir):
+    """The summary of a finished run in ``out_dir`` with this scene's configuration, else None.
+
+    The [health] section is left out of the comparison (it decides when a run stops, not
+    what it computes); a completed run is reused only if its smallest dt stayed above this
+    scene's dt-collapse limit, i.e. it would have completed under it too; a diverged or
+    interrupted one is reported as it stands."""
+    import dataclasses
+    import json
+
+    try:
+        with open(os.path.join(out_dir, "summary.json")) as fh:
+            summ = json.load(fh)
+        cols = probes_csv.read(os.path.join(out_dir, "probes.csv"))
+    except (OSError, ValueError):
+        return None
+    mine = json.loads(json.dumps(dataclasses.asdict(scene), default=str))
+    strip = ("source_path", "health")
+    same = {k: v for k, v in mine.items() if k not in strip} == \
+        {k: v for k, v in summ.get("config", {}).items() if k not in strip}
+    if not same or summ.get("status") not in ("completed", "diverged", "interrupted"):
+        return None
+    if summ["status"] == "completed" and \
+            min(t for t in cols["dt"] if t > 0) < scene.health.min_dt_ratio * scene.numerics.dt:
+        return None
+    return summ
+
+
+def run(out_dir, quick=False, plots=True, cases=None, reuse=False):
+    """``cases``: labels ("case 1", "case 1c", "case 4") to run, default all; ``reuse``:
+    read finished runs with the same configuration instead of rerunning them."""
     rep = Report(out_dir, "Lobovsky et al. (2014) dam break, H = 0.3 m")
     levels_file, press_file = reference_files()
     levels = read_csv(levels_file)
@@ -107,9 +139,12 @@ def run(out_dir, quick=False, plots=True, cases=None):
                 continue
             d = os.path.join(out_dir, f"l0_{l0:g}_{case.split(' (')[0].replace(' ', '')}")
             scene = load_scene(resolve_scene("lobovsky_2014"),
-                               [f"particles.l0={l0}", f"run.end_time={end}"] + sets)
+                               [f"particles.l0={l0}", f"run.end_time={end}",
+                                f"health.min_dt_ratio={MIN_DT_RATIO}"] + sets)
             scene.render.frame_interval = 0.0
-            summ = Runner(scene, d, quiet=True, overwrite=True).execute()
+            summ = _finished(scene, d) if reuse else None
+            if summ is None:
+                summ = Runner(scene, d, quiet=True, overwrite=True).execute()
             cols = probes_csv.read(os.path.join(d, "probes.csv"))
             m = metrics(cols, levels, exp_imp)
             m["status"] = summ["status"]
