@@ -24,6 +24,7 @@ import taichi as ti
 from . import backend
 
 _CHUNK = 256
+PRECONDITIONERS = ("jacobi", "ssor")
 
 
 @dataclass
@@ -39,7 +40,17 @@ class SolveInfo:
 class PCG(backend.FieldOwner):
     """Workspace (r, z, d, q and scalars) for vectors of length ``capacity``."""
 
-    def __init__(self, capacity: int, batch: int = 8, serial_matvec=None):
+    def __init__(self, capacity: int, batch: int = 8, serial_matvec=None, preconditioner: str = "jacobi",
+                 omega: float = 1.7):
+        """``preconditioner``: ``jacobi`` (M = D) or ``ssor`` (M = (D/w + L) (D/w)^-1 (D/w + U),
+        serial sweeps: for the CPU; needs an operator with stored pair weights)."""
+        if preconditioner not in PRECONDITIONERS:
+            raise ValueError(f"preconditioner = {preconditioner!r}: expected one of {', '.join(PRECONDITIONERS)}")
+        if not 0.0 < omega < 2.0:
+            raise ValueError(f"omega = {omega!r}: SSOR needs 0 < omega < 2")
+        self.preconditioner = preconditioner
+        self.ssor = preconditioner == "ssor"
+        self.omega = float(omega)
         self.capacity = int(capacity)
         self.batch = int(batch)
         self.nchunks = (self.capacity + _CHUNK - 1) // _CHUNK
@@ -101,6 +112,15 @@ class PCG(backend.FieldOwner):
             self.part_a[c] = s_rz
             self.part_b[c] = s_rr
             self.part_c[c] = s_bb
+        if ti.static(self.ssor):
+            self._ssor(op)
+            for c in range(self.nchunks):
+                s_rz = 0.0
+                lo, hi = self._chunk(c)
+                for i in range(lo, hi):
+                    self.d[i] = self.z[i]
+                    s_rz += self.r[i] * self.z[i]
+                self.part_a[c] = s_rz
         ti.loop_config(serialize=True)
         for _ in range(1):
             a = 0.0
@@ -160,6 +180,17 @@ class PCG(backend.FieldOwner):
                             s_rr += ri * ri
                     self.part_a[c] = s_rz
                     self.part_b[c] = s_rr
+            if ti.static(self.ssor):
+                # z = M^-1 r replaces the Jacobi z above, and r.z with it
+                if not self.done[None]:
+                    self._ssor(op)
+                for c in range(self.nchunks):
+                    if not self.done[None]:
+                        s_rz = 0.0
+                        lo, hi = self._chunk(c)
+                        for i in range(lo, hi):
+                            s_rz += self.r[i] * self.z[i]
+                        self.part_a[c] = s_rz
             ti.loop_config(serialize=True)
             for _ in range(1):
                 if not self.done[None]:
@@ -178,6 +209,38 @@ class PCG(backend.FieldOwner):
             ti.loop_config(serialize=self.serial_cheap)
             for i in range(self.capacity):
                 self.d[i] = self.z[i] + self.beta[None] * self.d[i]
+
+    @ti.func
+    def _ssor(self, op: ti.template()):
+        """z = M^-1 r for SSOR, M = (D/w + L) (D/w)^-1 (D/w + U) (Saad, Iterative Methods for
+        Sparse Linear Systems, 2nd ed., §10.2; the constant factor w(2-w) is left out: CG is
+        invariant to it).  With A = D - c W (``op.apply``), L_ij = -c w_ij for j < i: a
+        forward sweep (D/w + L) y = r, then a backward one (D/w + U) z = (D/w) y, each serial
+        in particle order over the stored pair weights."""
+        w = ti.static(self.omega)
+        ti.loop_config(serialize=True)
+        for i in range(self.capacity):
+            yi = 0.0
+            if op.active[i]:
+                s = self.r[i]
+                k0, k1 = op.nb.solve_entries(i)
+                for k in range(k0, k1):
+                    j = op.nb.nbr[k]
+                    if j < i:
+                        s += op.lap_coef * op.w_pair[k] * self.z[j]
+                yi = s * w / op.diag[i]
+            self.z[i] = yi
+        ti.loop_config(serialize=True)
+        for s_ in range(self.capacity):
+            i = self.capacity - 1 - s_
+            if op.active[i]:
+                s = 0.0
+                k0, k1 = op.nb.solve_entries(i)
+                for k in range(k0, k1):
+                    j = op.nb.nbr[k]
+                    if j > i:
+                        s += op.lap_coef * op.w_pair[k] * self.z[j]
+                self.z[i] += s * w / op.diag[i]
 
     def solve(self, op, x, b, tol: float, max_iter: int) -> SolveInfo:
         """Solve ``A x = b`` on ``op.active`` rows, starting from ``x`` (warm start).

@@ -40,6 +40,10 @@ class SolverParams:
     cg_max_iter: int = 2000
     guard: float = 1.0e-3              # det C / (tr C/d)^d below which eq. (17) falls back to (1)
     pair_weights: bool = True          # keep PPE weights per neighbour pair: faster CG, more memory
+    # CG preconditioner: "auto" = SSOR on the CPU when pair weights are stored (serial sweeps,
+    # fewer iterations: faster at every measured size, BENCHMARKS.md), else Jacobi
+    preconditioner: str = "auto"
+    ssor_omega: float = 1.7
     # collision model (Koshizuka's): on by default -- without it a spray particle landing on
     # a wall at metres per second penetrates it and the step blows up (measured, README)
     collision: bool = True
@@ -65,6 +69,12 @@ class SolverParams:
         for name in ("source_gradient", "pressure_gradient"):
             if getattr(self, name) not in GRADIENTS:
                 raise ValueError(f"{name} = {getattr(self, name)!r}: expected one of {', '.join(GRADIENTS)}")
+        if self.preconditioner not in ("auto", "jacobi", "ssor"):
+            raise ValueError(f"preconditioner = {self.preconditioner!r}: expected one of auto, jacobi, ssor")
+        if self.preconditioner == "ssor" and not self.pair_weights:
+            raise ValueError("preconditioner = 'ssor' needs pair_weights = True (its sweeps read the stored weights)")
+        if not 0.0 < self.ssor_omega < 2.0:
+            raise ValueError(f"ssor_omega = {self.ssor_omega!r}: expected 0 < omega < 2")
         if self.gamma is None:
             object.__setattr__(self, "gamma", 0.2 if self.source == "pnd" else 0.05)
         for name in ("rho", "dt", "re_nd_ratio", "re_grad_ratio", "re_lap_ratio", "beta"):
@@ -115,6 +125,13 @@ class SolverParams:
         if self.surface_count_ratio <= 0:
             return 0
         return int(math.ceil(self.surface_count_ratio * lattice_constants(self.dim, self.l0, self.re_nd).count))
+
+    def resolved_preconditioner(self, device_arch: str) -> str:
+        """``auto``: SSOR on a CPU backend with stored pair weights, Jacobi otherwise (SSOR's
+        sweeps are serial: no use on a GPU)."""
+        if self.preconditioner != "auto":
+            return self.preconditioner
+        return "ssor" if self.pair_weights and device_arch in ("x64", "arm64") else "jacobi"
 
     def tolerance(self, precision: str) -> float:
         if self.cg_tol is not None:

@@ -84,7 +84,8 @@ class Simulation:
         self.nlist = NeighbourList(self.state, self.grid, p.re_max, entries)
         self.ppe = PressureSystem(self.state, self.grid, self.nlist, p, store_weights=p.pair_weights)
         self.kernels = StepKernels(self.state, self.grid, self.nlist, p)
-        self.pcg = PCG(self.state.capacity)
+        self.pcg = PCG(self.state.capacity, preconditioner=p.resolved_preconditioner(backend.current()["device_arch"]),
+                       omega=p.ssor_omega)
 
     def rebuild_neighbours(self) -> int:
         """Grid and neighbour list at the current positions; returns particles removed."""
