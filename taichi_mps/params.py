@@ -40,8 +40,8 @@ class SolverParams:
     cg_max_iter: int = 2000
     guard: float = 1.0e-3              # det C / (tr C/d)^d below which eq. (17) falls back to (1)
     pair_weights: bool = True          # keep PPE weights per neighbour pair: faster CG, more memory
-    # CG preconditioner: "auto" = SSOR on the CPU when pair weights are stored (serial sweeps,
-    # fewer iterations: faster at every measured size, BENCHMARKS.md), else Jacobi
+    # CG preconditioner: "auto" = SSOR for 2D on the CPU with stored pair weights (serial
+    # sweeps; 1.2-1.7x faster steps measured there), Jacobi otherwise (3D: SSOR measured slower)
     preconditioner: str = "auto"
     ssor_omega: float = 1.7
     # collision model (Koshizuka's): on by default -- without it a spray particle landing on
@@ -127,11 +127,15 @@ class SolverParams:
         return int(math.ceil(self.surface_count_ratio * lattice_constants(self.dim, self.l0, self.re_nd).count))
 
     def resolved_preconditioner(self, device_arch: str) -> str:
-        """``auto``: SSOR on a CPU backend with stored pair weights, Jacobi otherwise (SSOR's
-        sweeps are serial: no use on a GPU)."""
+        """``auto``: SSOR in 2D on a CPU backend with stored pair weights, Jacobi otherwise.
+
+        Measured (BENCHMARKS.md): in 2D SSOR cuts CG iterations 2-4x for ~2x the cost per
+        iteration; in 3D (~120 neighbours a row) the sweeps cost more than the iterations
+        saved; on a GPU its serial sweeps are no use."""
         if self.preconditioner != "auto":
             return self.preconditioner
-        return "ssor" if self.pair_weights and device_arch in ("x64", "arm64") else "jacobi"
+        cpu = device_arch in ("x64", "arm64")
+        return "ssor" if self.pair_weights and cpu and self.dim == 2 else "jacobi"
 
     def tolerance(self, precision: str) -> float:
         if self.cg_tol is not None:
