@@ -163,7 +163,7 @@ def main(argv):
     p.add_argument("--warmup", type=int, default=10)
     p.add_argument("--json", metavar="FILE")
     p.add_argument("--preconditioner", choices=("auto", "jacobi", "ssor"), default=None,
-                   help="CG preconditioner (default: each case's, i.e. auto)")
+                   help="CG preconditioner (default: each case's, i.e. jacobi)")
     a = p.parse_args(argv)
     cases = select(a.case)
     backend.init(arch=a.arch, precision=a.precision)

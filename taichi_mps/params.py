@@ -40,9 +40,10 @@ class SolverParams:
     cg_max_iter: int = 2000
     guard: float = 1.0e-3              # det C / (tr C/d)^d below which eq. (17) falls back to (1)
     pair_weights: bool = True          # keep PPE weights per neighbour pair: faster CG, more memory
-    # CG preconditioner: "auto" = SSOR for 2D on the CPU with stored pair weights (serial
-    # sweeps; 1.2-1.7x faster steps measured there), Jacobi otherwise (3D: SSOR measured slower)
-    preconditioner: str = "auto"
+    # CG preconditioner: "jacobi" (default), "ssor" (serial sweeps: 2-4x fewer iterations in
+    # 2D, but not a win in every measured case, BENCHMARKS.md), or "auto" = SSOR for 2D on
+    # the CPU with stored pair weights, else Jacobi
+    preconditioner: str = "jacobi"
     ssor_omega: float = 1.7
     # collision model (Koshizuka's): on by default -- without it a spray particle landing on
     # a wall at metres per second penetrates it and the step blows up (measured, README)
