@@ -31,7 +31,7 @@ def test_corrected_gradient_converges_and_standard_does_not(f64):
     assert errs[(1, "standard")] > 10 * errs[(1, "corrected")]
 
 
-@pytest.mark.slow  # the issue-5 target (3% mean and std): not met yet, see README "Validation"
+@pytest.mark.slow  # 3% std not met in 2D (4.0% over 5-10 s on the shipped tank), see README "Validation"
 @pytest.mark.parametrize("label, scene, over, depth, until", [
     ("2D", "hydrostatic_2d", [], 0.5, 1.0),
     ("3D", "hydrostatic_3d", ["particles.l0=1.0", "numerics.dt=0.02"], 15.0, 4.0),
