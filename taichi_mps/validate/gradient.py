@@ -11,7 +11,7 @@ nonlinear-field error as l0 is halved three times on the same block.
 import numpy as np
 
 from .. import ops
-from .report import Report, pyplot
+from .report import Report
 
 RHO_G = 1000.0 * 9.8
 AMPLITUDE = 0.2
@@ -146,9 +146,8 @@ def run(out_dir, quick=False, plots=True):
 
 
 def _plots(rep, l0):
-    plt = pyplot()
+    plt = rep.pyplot()
     if plt is None:
-        rep.text("(plots skipped: matplotlib is not installed)")
         return
     for fname, tag in (("P = rho g y", "linear"), ("v = cos r", "nonlinear")):
         fig, axes = plt.subplots(2, 2, figsize=(9, 8), dpi=100, constrained_layout=True)

@@ -19,10 +19,9 @@ import os
 import numpy as np
 
 from ..cli import resolve_scene
-from ..config import load_scene
-from ..io import probes_csv
-from ..runner import Runner
-from .report import Report, pyplot
+from ..config import Probe, load_scene
+from .report import Report
+from .runs import run_scene
 
 CASES = {
     "case 1": ["numerics.source=pnd", "numerics.gamma=1.0", "numerics.pressure_gradient=standard"],
@@ -50,35 +49,11 @@ def run_case(scene_name, overrides, out_dir, reuse=False):
     """Run one case into ``out_dir``; with ``reuse``, a finished run already there with the
     same configuration (as recorded in its summary.json) is read instead of run again."""
     scene = load_scene(resolve_scene(scene_name), overrides + ["run.output_interval=0.02"])
-    from ..config import Probe
-
     scene.probe += [Probe(name="density_error", kind="density_error"),
                     Probe(name="density_mean", kind="density_mean")]
     scene.render.frame_interval = 0.0
-    if reuse:
-        done = _finished(scene, out_dir)
-        if done is not None:
-            return scene, probes_csv.read(os.path.join(out_dir, "probes.csv")), done
-    r = Runner(scene, out_dir, quiet=True, overwrite=True)
-    summ = r.execute()
-    return scene, probes_csv.read(os.path.join(out_dir, "probes.csv")), summ
-
-
-def _finished(scene, out_dir):
-    import dataclasses
-    import json
-
-    try:
-        with open(os.path.join(out_dir, "summary.json")) as fh:
-            summ = json.load(fh)
-    except (OSError, ValueError):
-        return None
-    mine = json.loads(json.dumps(dataclasses.asdict(scene), default=str))
-    same = {k: v for k, v in mine.items() if k != "source_path"} == \
-        {k: v for k, v in summ.get("config", {}).items() if k != "source_path"}
-    if not same or summ.get("status") not in ("completed", "diverged", "interrupted"):
-        return None
-    return summ
+    cols, summ = run_scene(scene, out_dir, reuse=reuse)
+    return scene, cols, summ
 
 
 def statistics(scene, cols, depth):
@@ -132,9 +107,8 @@ def run(out_dir, quick=False, plots=True, only=None, reuse=False):
 
 
 def _plot(rep, label, depth, res):
-    plt = pyplot()
+    plt = rep.pyplot()
     if plt is None:
-        rep.text("(plots skipped: matplotlib is not installed)")
         return
     fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4), dpi=100)
     for case, st in res.items():

@@ -13,9 +13,8 @@ import numpy as np
 
 from ..cli import resolve_scene
 from ..config import load_scene
-from ..io import probes_csv
-from ..runner import Runner
-from .report import Report, pyplot
+from .report import Report
+from .runs import run_scene
 
 H = 0.3
 G = 9.81
@@ -90,34 +89,6 @@ def metrics(cols, levels, exp_imp):
             "peak": float(p1.max())}
 
 
-def _finished(scene, out_dir):
-    """The summary of a finished run in ``out_dir`` with this scene's configuration, else None.
-
-    The [health] section is left out of the comparison (it decides when a run stops, not
-    what it computes); a completed run is reused only if its smallest dt stayed above this
-    scene's dt-collapse limit, i.e. it would have completed under it too; a diverged or
-    interrupted one is reported as it stands."""
-    import dataclasses
-    import json
-
-    try:
-        with open(os.path.join(out_dir, "summary.json")) as fh:
-            summ = json.load(fh)
-        cols = probes_csv.read(os.path.join(out_dir, "probes.csv"))
-    except (OSError, ValueError):
-        return None
-    mine = json.loads(json.dumps(dataclasses.asdict(scene), default=str))
-    strip = ("source_path", "health")
-    same = {k: v for k, v in mine.items() if k not in strip} == \
-        {k: v for k, v in summ.get("config", {}).items() if k not in strip}
-    if not same or summ.get("status") not in ("completed", "diverged", "interrupted"):
-        return None
-    if summ["status"] == "completed" and \
-            min(t for t in cols["dt"] if t > 0) < scene.health.min_dt_ratio * scene.numerics.dt:
-        return None
-    return summ
-
-
 def run(out_dir, quick=False, plots=True, cases=None, reuse=False):
     """``cases``: labels ("case 1", "case 1c", "case 4") to run, default all; ``reuse``:
     read finished runs with the same configuration instead of rerunning them."""
@@ -142,10 +113,8 @@ def run(out_dir, quick=False, plots=True, cases=None, reuse=False):
                                [f"particles.l0={l0}", f"run.end_time={end}",
                                 f"health.min_dt_ratio={MIN_DT_RATIO}"] + sets)
             scene.render.frame_interval = 0.0
-            summ = _finished(scene, d) if reuse else None
-            if summ is None:
-                summ = Runner(scene, d, quiet=True, overwrite=True).execute()
-            cols = probes_csv.read(os.path.join(d, "probes.csv"))
+            # health left out: this harness sets its own dt-collapse limit (runs.finished)
+            cols, summ = run_scene(scene, d, reuse=reuse, ignore=("source_path", "health"))
             m = metrics(cols, levels, exp_imp)
             m["status"] = summ["status"]
             m["end"] = float(cols["t"][-1])
@@ -165,9 +134,8 @@ def run(out_dir, quick=False, plots=True, cases=None, reuse=False):
 
 
 def _plot(rep, results, levels, press):
-    plt = pyplot()
+    plt = rep.pyplot()
     if plt is None:
-        rep.text("(plots skipped: matplotlib is not installed)")
         return
     fig, axes = plt.subplots(1, 5, figsize=(20, 3.6), dpi=90)
     for ax, (g, series) in zip(axes, GAUGES.items()):

@@ -42,6 +42,13 @@ class Report:
             w.writerows(rows)
         self.tables.append((caption, headers, rows))
 
+    def pyplot(self):
+        """matplotlib.pyplot, or None after noting in the report that plots were skipped."""
+        plt = pyplot()
+        if plt is None:
+            self.text("(plots skipped: matplotlib is not installed)")
+        return plt
+
     def figure(self, fig, name, caption):
         fig.savefig(os.path.join(self.dir, name))
         self.parts.append(f"![{caption}]({name})\n")

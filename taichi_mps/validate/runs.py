@@ -1,0 +1,42 @@
+"""Running one validation case into its folder, or reading a finished run there back."""
+import dataclasses
+import json
+import os
+
+from ..io import probes_csv
+from ..runner import Runner
+
+
+def run_scene(scene, out_dir, reuse=False, ignore=("source_path",)):
+    """Run ``scene`` into ``out_dir``; returns (probes.csv columns, summary).
+
+    With ``reuse``, a finished run already there with the same configuration (as recorded
+    in its summary.json, the top-level keys in ``ignore`` left out) is read instead."""
+    summ = finished(scene, out_dir, ignore) if reuse else None
+    if summ is None:
+        summ = Runner(scene, out_dir, quiet=True, overwrite=True).execute()
+    return probes_csv.read(os.path.join(out_dir, "probes.csv")), summ
+
+
+def finished(scene, out_dir, ignore=("source_path",)):
+    """The summary of a completed, diverged or interrupted run in ``out_dir`` with this
+    scene's configuration, else None.
+
+    With ``health`` in ``ignore`` (the section decides when a run stops, not what it
+    computes), a completed run counts only if its smallest dt stayed above this scene's
+    dt-collapse limit, i.e. it would have completed under it too."""
+    try:
+        with open(os.path.join(out_dir, "summary.json")) as fh:
+            summ = json.load(fh)
+        cols = probes_csv.read(os.path.join(out_dir, "probes.csv"))
+    except (OSError, ValueError):
+        return None
+    mine = json.loads(json.dumps(dataclasses.asdict(scene), default=str))
+    same = {k: v for k, v in mine.items() if k not in ignore} == \
+        {k: v for k, v in summ.get("config", {}).items() if k not in ignore}
+    if not same or summ.get("status") not in ("completed", "diverged", "interrupted"):
+        return None
+    if "health" in ignore and summ["status"] == "completed" and \
+            min(t for t in cols["dt"] if t > 0) < scene.health.min_dt_ratio * scene.numerics.dt:
+        return None
+    return summ
