@@ -128,7 +128,9 @@ def run_case(case: Case, steps: int, warmup: int, preconditioner=None) -> dict:
 def field_bytes(sim) -> int:
     """Bytes of every Taichi field the simulation owns (state, grid, list, PPE, PCG, step)."""
     total = 0
-    for owner in (sim.state, sim.grid, sim.nlist, sim.ppe, sim.kernels, sim.pcg):
+    for owner in (sim.state, sim.grid, sim.nlist, sim.ppe, sim.kernels, sim.pcg, sim.coarse):
+        if owner is None:
+            continue
         for f in vars(owner).values():
             if isinstance(f, (ti.ScalarField, ti.MatrixField)):
                 comps = f.n * f.m if isinstance(f, ti.MatrixField) else 1
@@ -162,7 +164,7 @@ def main(argv):
     p.add_argument("--steps", type=int, default=100)
     p.add_argument("--warmup", type=int, default=10)
     p.add_argument("--json", metavar="FILE")
-    p.add_argument("--preconditioner", choices=("auto", "jacobi", "ssor"), default=None,
+    p.add_argument("--preconditioner", choices=("auto", "jacobi", "ssor", "twolevel"), default=None,
                    help="CG preconditioner (default: each case's, i.e. jacobi)")
     a = p.parse_args(argv)
     cases = select(a.case)

@@ -24,7 +24,15 @@ import taichi as ti
 from . import backend
 
 _CHUNK = 256
-PRECONDITIONERS = ("jacobi", "ssor")
+PRECONDITIONERS = ("jacobi", "ssor", "twolevel")
+
+
+class CoarseStorageShort(RuntimeError):
+    """The two-level preconditioner's band storage is too small for this system."""
+
+    def __init__(self, need: int):
+        super().__init__(f"coarse band needs {need} entries")
+        self.need = int(need)
 
 
 @dataclass
@@ -41,11 +49,18 @@ class PCG(backend.FieldOwner):
     """Workspace (r, z, d, q and scalars) for vectors of length ``capacity``."""
 
     def __init__(self, capacity: int, batch: int = 8, serial_matvec=None, preconditioner: str = "jacobi",
-                 omega: float = 1.7):
-        """``preconditioner``: ``jacobi`` (M = D) or ``ssor`` (M = (D/w + L) (D/w)^-1 (D/w + U),
-        serial sweeps: for the CPU; needs an operator with stored pair weights)."""
+                 omega: float = 1.7, coarse=None):
+        """``preconditioner``: ``jacobi`` (M = D), ``ssor`` (M = (D/w + L) (D/w)^-1 (D/w + U),
+        serial sweeps: for the CPU; needs an operator with stored pair weights) or
+        ``twolevel`` (M^-1 = D^-1 + Z E^-1 Z^T with ``coarse``, a
+        :class:`~taichi_mps.coarse.CoarseCorrection` prepared for the operator before each
+        solve; needs stored pair weights)."""
         if preconditioner not in PRECONDITIONERS:
             raise ValueError(f"preconditioner = {preconditioner!r}: expected one of {', '.join(PRECONDITIONERS)}")
+        if (preconditioner == "twolevel") != (coarse is not None):
+            raise ValueError("preconditioner = 'twolevel' takes a CoarseCorrection, and only it does")
+        self.coarse = coarse
+        self.twolevel = coarse is not None
         if not 0.0 < omega < 2.0:
             raise ValueError(f"omega = {omega!r}: SSOR needs 0 < omega < 2")
         self.preconditioner = preconditioner
@@ -112,8 +127,13 @@ class PCG(backend.FieldOwner):
             self.part_a[c] = s_rz
             self.part_b[c] = s_rr
             self.part_c[c] = s_bb
+        if ti.static(self.twolevel):
+            self.coarse.factor(op)
+            self.coarse.add_correction(op, self.r, self.z)
         if ti.static(self.ssor):
             self._ssor(op)
+        if ti.static(self.ssor or self.twolevel):
+            ti.loop_config(serialize=self.serial_cheap)
             for c in range(self.nchunks):
                 s_rz = 0.0
                 lo, hi = self._chunk(c)
@@ -180,10 +200,15 @@ class PCG(backend.FieldOwner):
                             s_rr += ri * ri
                     self.part_a[c] = s_rz
                     self.part_b[c] = s_rr
-            if ti.static(self.ssor):
-                # z = M^-1 r replaces the Jacobi z above, and r.z with it
+            if ti.static(self.ssor or self.twolevel):
+                # z = M^-1 r replaces (SSOR) or adds to (two-level) the Jacobi z above, and
+                # r.z with it
                 if not self.done[None]:
-                    self._ssor(op)
+                    if ti.static(self.ssor):
+                        self._ssor(op)
+                    else:
+                        self.coarse.add_correction(op, self.r, self.z)
+                ti.loop_config(serialize=self.serial_cheap)
                 for c in range(self.nchunks):
                     if not self.done[None]:
                         s_rz = 0.0
@@ -246,8 +271,14 @@ class PCG(backend.FieldOwner):
         """Solve ``A x = b`` on ``op.active`` rows, starting from ``x`` (warm start).
 
         Stops when ``|r| <= tol |b|`` or after ``max_iter`` iterations.  A zero right-hand
-        side gives ``x = 0``.
+        side gives ``x = 0``.  With the two-level preconditioner, raises
+        :class:`CoarseStorageShort` (before touching ``x``) when its band storage is too
+        small: the owner makes a larger one and a new PCG, and solves again.
         """
+        if self.twolevel:
+            need = int(self.coarse.prepare(op))
+            if need > self.coarse.band_entries:
+                raise CoarseStorageShort(need)
         self._start(op, x, b, tol, max_iter)
         bb = float(self.bb[None])
         if bb == 0.0:

@@ -70,10 +70,11 @@ class SolverParams:
         for name in ("source_gradient", "pressure_gradient"):
             if getattr(self, name) not in GRADIENTS:
                 raise ValueError(f"{name} = {getattr(self, name)!r}: expected one of {', '.join(GRADIENTS)}")
-        if self.preconditioner not in ("auto", "jacobi", "ssor"):
-            raise ValueError(f"preconditioner = {self.preconditioner!r}: expected one of auto, jacobi, ssor")
-        if self.preconditioner == "ssor" and not self.pair_weights:
-            raise ValueError("preconditioner = 'ssor' needs pair_weights = True (its sweeps read the stored weights)")
+        if self.preconditioner not in ("auto", "jacobi", "ssor", "twolevel"):
+            raise ValueError(f"preconditioner = {self.preconditioner!r}: expected one of auto, jacobi, ssor, twolevel")
+        if self.preconditioner in ("ssor", "twolevel") and not self.pair_weights:
+            raise ValueError(f"preconditioner = {self.preconditioner!r} needs pair_weights = True "
+                             "(it reads the stored weights)")
         if not 0.0 < self.ssor_omega < 2.0:
             raise ValueError(f"ssor_omega = {self.ssor_omega!r}: expected 0 < omega < 2")
         if self.gamma is None:

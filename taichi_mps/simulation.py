@@ -13,7 +13,8 @@ import numpy as np
 from . import backend
 from .grid import NeighbourGrid
 from .health import HealthCheck, HealthReport
-from .linalg import PCG, SolveInfo
+from .coarse import CoarseCorrection
+from .linalg import PCG, CoarseStorageShort, SolveInfo
 from .nlist import NeighbourList
 from .params import SolverParams
 from .pressure import PressureSystem
@@ -78,14 +79,38 @@ class Simulation:
     def _make_workers(self, entries: int):
         """The neighbour list and everything that reads it (rebuilt when the list grows)."""
         p = self.params
-        for old in ("pcg", "kernels", "ppe", "nlist"):
+        for old in ("kernels", "ppe", "nlist"):
             if hasattr(self, old):
                 getattr(self, old).release()
         self.nlist = NeighbourList(self.state, self.grid, p.re_max, entries)
         self.ppe = PressureSystem(self.state, self.grid, self.nlist, p, store_weights=p.pair_weights)
         self.kernels = StepKernels(self.state, self.grid, self.nlist, p)
-        self.pcg = PCG(self.state.capacity, preconditioner=p.resolved_preconditioner(backend.current()["device_arch"]),
-                       omega=p.ssor_omega)
+        self._make_solver(getattr(self, "coarse", None) and self.coarse.band_entries)
+
+    def _make_solver(self, band_entries=None):
+        """The PCG, and for the two-level preconditioner its coarse correction with room
+        for ``band_entries`` (default: a guess from the particle count; grown on demand)."""
+        p = self.params
+        for old in ("pcg", "coarse"):
+            if getattr(self, old, None) is not None:
+                getattr(self, old).release()
+        kind = p.resolved_preconditioner(backend.current()["device_arch"])
+        self.coarse = None
+        if kind == "twolevel":
+            # ~ n_coarse * bandwidth: aggregates of a few l0 across, a band of one row
+            # (2D) or one plane (3D) of cells
+            band_entries = band_entries or max(4096, 16 * self.state.capacity)
+            self.coarse = CoarseCorrection(self.grid, self.state.capacity, band_entries)
+        self.pcg = PCG(self.state.capacity, preconditioner=kind, omega=p.ssor_omega, coarse=self.coarse)
+
+    def _solve(self):
+        p = self.params
+        try:
+            return self.pcg.solve(self.ppe, self.state.p, self.ppe.rhs, self.tol, p.cg_max_iter)
+        except CoarseStorageShort as short:
+            # kernels of the new PCG compile once; the band then keeps its size
+            self._make_solver(int(short.need * 1.5) + 64)
+            return self.pcg.solve(self.ppe, self.state.p, self.ppe.rhs, self.tol, p.cg_max_iter)
 
     def rebuild_neighbours(self) -> int:
         """Grid and neighbour list at the current positions; returns particles removed."""
@@ -150,7 +175,7 @@ class Simulation:
         mark("density_surface")
         self.ppe.source(dt, p.source, p.source_gradient == "corrected", p.gamma)
         mark("ppe_source")
-        info = self.pcg.solve(self.ppe, self.state.p, self.ppe.rhs, self.tol, p.cg_max_iter)
+        info = self._solve()
         mark("cg")
         if p.clamp_negative:
             k.clamp_negative()
@@ -191,5 +216,6 @@ class Simulation:
 
     def release(self):
         """Free every field now (also done when the object is garbage-collected)."""
-        for obj in (self.pcg, self.kernels, self.ppe, self.nlist, self.health, self.grid, self.state):
-            obj.release()
+        for obj in (self.pcg, self.coarse, self.kernels, self.ppe, self.nlist, self.health, self.grid, self.state):
+            if obj is not None:
+                obj.release()

@@ -41,7 +41,7 @@ def assemble(x, kind, p, dt):
     return A, active, nd
 
 
-@pytest.mark.parametrize("preconditioner", ["jacobi", "ssor"])
+@pytest.mark.parametrize("preconditioner", ["jacobi", "ssor", "twolevel"])
 @pytest.mark.parametrize("dim", [2, 3])
 def test_pcg_matches_dense_solve(dim, preconditioner, f64):
     case = tank_2d(l0=0.05, source="pnd") if dim == 2 else tank_3d(l0=0.06, width=0.24, depth=0.24, source="pnd")
@@ -108,12 +108,10 @@ def test_two_pockets_get_one_pin_each(f64):
     assert info.pinned == 2 and info.solve.converged
 
 
-def test_ssor_needs_fewer_iterations_than_jacobi(f64):
-    """Same system, same tolerance: SSOR (omega 1.7) needs fewer iterations than Jacobi."""
-    x, kind, p, lo, hi = tank_2d(l0=0.025, width=0.5, depth=0.5, source="pnd")
+def _iterations(p, x, kind, lo, hi, preconditioners, **sim_kw):
     its = {}
-    for pre in ("jacobi", "ssor"):
-        sim = Simulation(x, kind, p.with_(preconditioner=pre), lo, hi)
+    for pre in preconditioners:
+        sim = Simulation(x, kind, p.with_(preconditioner=pre), lo, hi, **sim_kw)
         sim.rebuild_neighbours()
         sim.kernels.number_density()
         sim.ppe.mark_rows(1e-3)
@@ -124,4 +122,37 @@ def test_ssor_needs_fewer_iterations_than_jacobi(f64):
         assert info.converged
         its[pre] = info.iterations
         sim.release()
+    return its
+
+
+def test_ssor_needs_fewer_iterations_than_jacobi(f64):
+    """Same system, same tolerance: SSOR (omega 1.7) needs fewer iterations than Jacobi."""
+    its = _iterations(*_tank(), ("jacobi", "ssor"))
     assert its["ssor"] < 0.8 * its["jacobi"], its  # 34 vs 50 measured; the gap grows with N
+
+
+def _tank(l0=0.025):
+    x, kind, p, lo, hi = tank_2d(l0=l0, width=0.5, depth=0.5, source="pnd")
+    return p, x, kind, lo, hi
+
+
+def test_twolevel_iterations_do_not_grow_with_resolution(f64):
+    """The coarse correction removes the smooth modes: at half the spacing (4x the
+    unknowns) Jacobi's iterations grow ~1.5-2x; the two-level ones barely move."""
+    coarse = _iterations(*_tank(0.025), ("jacobi", "twolevel"))
+    fine = _iterations(*_tank(0.0125), ("jacobi", "twolevel"))
+    assert fine["jacobi"] > 1.4 * coarse["jacobi"], (coarse, fine)
+    assert fine["twolevel"] < 1.15 * coarse["twolevel"], (coarse, fine)
+    assert fine["twolevel"] < 0.5 * fine["jacobi"], (coarse, fine)
+
+
+def test_twolevel_grows_its_band_storage(f64):
+    """A band too small for the system is detected before the solve and grown."""
+    p, x, kind, lo, hi = _tank()
+    sim = Simulation(x, kind, p.with_(preconditioner="twolevel"), lo, hi)
+    sim._make_solver(band_entries=8)
+    small = sim.coarse
+    info = sim.step(1e-3)
+    assert info.solve.converged
+    assert sim.coarse is not small and sim.coarse.band_entries > 8
+    assert sim.coarse.nc[None] > 1 and sim.coarse.bw[None] >= 1
