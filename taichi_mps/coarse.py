@@ -57,22 +57,50 @@ class CoarseCorrection(backend.FieldOwner):
 
     @ti.kernel
     def prepare(self, op: ti.template()) -> ti.i32:
-        """Number the cells holding an unknown (in flat order) and find the bandwidth of
-        ``E``; returns the band entries needed."""
+        """Number the cells holding an unknown and find the bandwidth of ``E``; returns
+        the band entries needed.
+
+        Cells are numbered along the axes of their bounding box from the shortest
+        (fastest) to the longest (slowest), so the band is one row (2D) or one plane (3D)
+        across the narrow directions: a dam break spreading along the floor orders by
+        height first.  The factorisation costs n * bw^2."""
         ti.loop_config(serialize=True)
         for _ in range(1):
-            n = 0
+            big = 1 << 30
+            lo = ti.Vector([big] * self.dim)
+            hi = ti.Vector([-1] * self.dim)
             for c in range(self.grid.ncell_total[None]):
                 has = 0
                 for s in range(self.grid.cell_start[c], self.grid.cell_start[c + 1]):
                     if op.active[self.grid.sorted_ids[s]]:
                         has = 1
-                m = -1
+                self.cmap[c] = has - 1  # 0: to be numbered (each cell is visited once), -1: none
                 if has:
-                    m = n
+                    cc = self._cell_coords(c)
+                    lo = ti.min(lo, cc)
+                    hi = ti.max(hi, cc)
+            ext = ti.max(hi - lo + 1, 0)
+            # stride of axis k: the product of the extents of the axes ordered before it
+            # (shorter, or as long and of lower index)
+            stride = ti.Vector([1] * self.dim)
+            for k in ti.static(range(self.dim)):
+                for m in ti.static(range(self.dim)):
+                    if ti.static(m != k):
+                        if ext[m] < ext[k] or (ext[m] == ext[k] and m < k):
+                            stride[k] *= ext[m]
+            volume = 1
+            for k in ti.static(range(self.dim)):
+                volume *= ext[k]
+            n = 0
+            for t in range(volume):
+                cc = ti.Vector.zero(ti.i32, self.dim)
+                for k in ti.static(range(self.dim)):
+                    cc[k] = lo[k] + (t // stride[k]) % ext[k]
+                c = self.grid._flat(cc)
+                if self.cmap[c] == 0:
+                    self.cmap[c] = n
                     self.ccell[n] = c
                     n += 1
-                self.cmap[c] = m
             bw = 0
             for row in range(n):
                 c0 = self._cell_coords(self.ccell[row])
