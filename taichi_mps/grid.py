@@ -108,7 +108,9 @@ class NeighbourGrid(backend.FieldOwner):
         return c, inside
 
     @ti.kernel
-    def _count(self):
+    def _build(self) -> ti.i32:
+        # count per cell, scan, scatter, sort within cells: one launch (the loops run in
+        # order, each a barrier for the next)
         self.removed_now[None] = 0
         for c in range(self.ncell_total[None]):
             self.cell_count[c] = 0
@@ -123,16 +125,10 @@ class NeighbourGrid(backend.FieldOwner):
                     self.state.kind[i] = REMOVED
                     ti.atomic_add(self.removed_now[None], 1)
             self.cell_of[i] = cell
-
-    @ti.kernel
-    def _scan(self):
         exclusive_scan(self.cell_count, self.cell_start, self.block_sum, self.ncell_total[None])
         for c in range(self.ncell_total[None]):
             self.cell_count[c] = 0  # reused as the scatter cursor
         self.removed_total[None] += self.removed_now[None]
-
-    @ti.kernel
-    def _scatter(self):
         for i in range(self.capacity):
             c = self.cell_of[i]
             if c >= 0:
@@ -150,13 +146,11 @@ class NeighbourGrid(backend.FieldOwner):
                     self.sorted_ids[m + 1] = self.sorted_ids[m]
                     m -= 1
                 self.sorted_ids[m + 1] = key
+        return self.removed_now[None]
 
     def build(self) -> int:
         """Rebuild the cell lists from the state's positions; returns particles removed now."""
-        self._count()
-        self._scan()
-        self._scatter()
-        return int(self.removed_now[None])
+        return int(self._build())
 
     # ---- neighbour iteration -------------------------------------------------------------
     @ti.func

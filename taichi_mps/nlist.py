@@ -53,7 +53,9 @@ class NeighbourList(backend.FieldOwner):
         return body
 
     @ti.kernel
-    def _count(self) -> ti.i32:
+    def _build(self) -> ti.i32:
+        # count, scan, fill in one launch; the fill is skipped when the list is too short
+        # (the owner grows it and builds again)
         for i in range(self.capacity):
             n = 0
             if self.state.kind[i] != REMOVED:
@@ -63,26 +65,20 @@ class NeighbourList(backend.FieldOwner):
                 n = acc.n
             self.count[i] = n
         exclusive_scan(self.count, self.start, self.block_sum, self.capacity)
-        return self.start[self.capacity]
-
-    @ti.kernel
-    def _fill(self):
         # fluid and wall neighbours first, then dummies: the PPE reads only the first part
         for i in range(self.capacity):
-            if self.state.kind[i] != REMOVED:
+            if self.state.kind[i] != REMOVED and self.start[self.capacity] <= self.max_entries:
                 acc = ti.Struct(k=self.start[i])
                 self.grid.for_each_neighbour(i, self.state.x[i], self.radius, M_SOLVE,
                                              ti.static(self._fill_body()), acc)
                 self.n_solve[i] = acc.k - self.start[i]
                 self.grid.for_each_neighbour(i, self.state.x[i], self.radius, M_DUMMY,
                                              ti.static(self._fill_body()), acc)
+        return self.start[self.capacity]
 
     def build(self) -> int:
         """Rebuild from the grid; returns the entries needed (> max_entries: not filled)."""
-        total = int(self._count())
-        if total <= self.max_entries:
-            self._fill()
-        return total
+        return int(self._build())
 
     @ti.func
     def for_each_neighbour(self, i, xi, re, mask: ti.template(), body: ti.template(), acc: ti.template()):

@@ -87,18 +87,24 @@ class PressureSystem(backend.FieldOwner):
             self.active[i] = act
         for i in range(self.capacity):
             dg = 0.0
+            touch = 0
             if self.active[i]:
-                acc = ti.Struct(s=0.0)
+                acc = ti.Struct(s=0.0, touch=0)
                 self.nb.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
                                            ti.static(self._diag_body()), acc)
                 if ti.static(self.store_weights):
                     self._store_pair_weights(i)
                 dg = self.lap_coef * acc.s + self.compressibility * self.rho / (dt * dt)
+                touch = acc.touch
                 if dg <= 0.0:
-                    # no fluid or wall neighbour at all: nothing to solve, p = 0
+                    # No fluid or wall neighbour at all: nothing to solve, p = 0.  Such a
+                    # row is nobody's neighbour, so the other rows' reads of active[] in
+                    # this loop do not depend on it.
                     self.active[i] = 0
                     self.surface[i] = 1
             self.diag[i] = dg
+            # the seed of anchor(): rows touching a Dirichlet row reach one
+            self.label[i] = touch
 
     @ti.func
     def _store_pair_weights(self, i):
@@ -119,27 +125,11 @@ class PressureSystem(backend.FieldOwner):
         @ti.func
         def body(i, j, rij, r, acc: ti.template()):
             acc.s += weight(r, re)
+            if self.active[j] == 0:
+                acc.touch = 1
         return body
 
     # ---- clusters without a Dirichlet row ------------------------------------------------
-    @ti.kernel
-    def _seed_reach(self):
-        for i in range(self.capacity):
-            lab = 0
-            if self.active[i]:
-                acc = ti.Struct(s=0)
-                self.nb.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
-                                           ti.static(self._touch_body()), acc)
-                lab = 1 if acc.s > 0 else 0
-            self.label[i] = lab
-
-    def _touch_body(self):
-        @ti.func
-        def body(i, j, rij, r, acc: ti.template()):
-            if self.active[j] == 0:
-                acc.s = 1
-        return body
-
     @ti.kernel
     def _spread_reach(self, reverse: ti.i32):
         # In-place sweeps in cell order: reach travels far within one sweep; the fixed
@@ -219,8 +209,8 @@ class PressureSystem(backend.FieldOwner):
         """Pin one row of every cluster of unknowns that touches no Dirichlet row.
 
         Returns the number of rows pinned (0 in every ordinary free-surface flow).
+        :meth:`mark_rows` has seeded ``label`` (1: touches a Dirichlet row).
         """
-        self._seed_reach()
         self._sweep(self._spread_reach)
         if self._init_labels() == 0:
             return 0
