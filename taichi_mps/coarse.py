@@ -164,13 +164,11 @@ class CoarseCorrection(backend.FieldOwner):
                     i = self.grid.sorted_ids[s]
                     if op.active[i]:
                         self.band[self._at(row, row, bw)] += op.diag[i]
-                        k0, k1 = op.nb.solve_entries(i)
+                        k0, k1 = op.pair_entries(i)
                         for k in range(k0, k1):
-                            w = op.w_pair[k]
-                            if w != 0.0:
-                                col = self.cmap[self.grid.cell_of[op.nb.nbr[k]]]
-                                if col <= row:
-                                    self.band[self._at(row, col, bw)] -= op.lap_coef * w
+                            col = self.cmap[self.grid.cell_of[op.nb.nbr[k]]]
+                            if col <= row:
+                                self.band[self._at(row, col, bw)] -= op.lap_coef * op.w_pair[k]
             ok = 1
             for row in range(n):
                 # entry (row, k) of the band sits at base(row) + k

@@ -97,6 +97,8 @@ class Numerics:
     cg_max_iter: int = spec(2000, kind=int, lo=1, hi=10**7)
     guard: float = spec(1.0e-3, kind=float, lo=0.0, hi=1.0)
     pair_weights: bool = spec(True, kind=bool, doc="store PPE weights per pair: ~5x faster CG in 3D, ~2.4 KB/particle")
+    skin: float = spec(0.3, kind=float, lo=0.0, hi=2.0,
+                       doc="Verlet skin of the neighbour list in l0 (rebuilt after a skin/2 move); 0: every step")
     preconditioner: str = spec("jacobi", kind=str, choices=("jacobi", "ssor", "auto"),
                                doc="CG preconditioner; auto: SSOR in 2D on the CPU with pair weights, else Jacobi")
     ssor_omega: float = spec(1.7, kind=float, lo=0.0, lo_open=True, hi=1.99,

@@ -248,7 +248,7 @@ class PCG(backend.FieldOwner):
             yi = 0.0
             if op.active[i]:
                 s = self.r[i]
-                k0, k1 = op.nb.solve_entries(i)
+                k0, k1 = op.pair_entries(i)
                 for k in range(k0, k1):
                     j = op.nb.nbr[k]
                     if j < i:
@@ -260,7 +260,7 @@ class PCG(backend.FieldOwner):
             i = self.capacity - 1 - s_
             if op.active[i]:
                 s = 0.0
-                k0, k1 = op.nb.solve_entries(i)
+                k0, k1 = op.pair_entries(i)
                 for k in range(k0, k1):
                     j = op.nb.nbr[k]
                     if j > i:

@@ -1,13 +1,19 @@
-"""Per-step neighbour list (CSR): the neighbours of every particle within one radius.
+"""Verlet neighbour list (CSR): the neighbours of every particle within one radius.
 
-Built once per step from the grid, after the explicit move, and then used by every later
-operator of the step (number density, free surface, PPE source, the PCG matvec, pressure
-gradient) through the same ``for_each_neighbour`` interface as the grid, so the operators
-do not know which one they get.  It saves scanning the 3^d cell block (in 2D about three
-candidates per real neighbour) at every one of the hundred-odd CG iterations.
+Built from the grid with radius ``re_max + skin`` and reused, step after step, by every
+operator (viscosity, collision, number density, free surface, PPE source, the PCG matvec,
+pressure gradient) through the same ``for_each_neighbour`` interface as the grid, so the
+operators do not know which one they get.  Each visit tests the exact radius at the current
+positions, so the result is the same as a fresh search as long as no pair has closed in by
+more than the skin: the owner rebuilds once some particle has moved ``skin/2`` since the
+last build (:meth:`NeighbourList.max_move`; Verlet 1967, Phys. Rev. 159; Allen &
+Tildesley, Computer Simulation of Liquids, §5.3).  It saves scanning the 3^d cell block
+(in 2D about three candidates per real neighbour) in every operator and in every one of
+the CG iterations, and the rebuild itself on most steps.
 
 Entries are stored in the grid's visiting order (cells in a fixed order, ids sorted within
-each cell), so sums over the list are reproducible.  The capacity is fixed; ``build``
+each cell); the PPE then moves each row's matvec entries to its front by deterministic
+swaps, so sums over the list are reproducible run after run.  The capacity is fixed; ``build``
 returns the number of entries needed and the owner grows the list when it overflows.
 """
 import taichi as ti
@@ -36,6 +42,10 @@ class NeighbourList(backend.FieldOwner):
         fb.dense(ti.i, (self.capacity + BLOCK) // BLOCK + 1).place(self.block_sum)
         self.nbr = ti.field(ti.i32)
         fb.dense(ti.i, self.max_entries).place(self.nbr)
+        self.x_ref = ti.Vector.field(self.dim, float)
+        fb.dense(ti.i, self.capacity).place(self.x_ref)
+        self.moved = ti.field(float)
+        fb.place(self.moved)
         self._close_fields()
 
     def _count_body(self):
@@ -67,6 +77,7 @@ class NeighbourList(backend.FieldOwner):
         exclusive_scan(self.count, self.start, self.block_sum, self.capacity)
         # fluid and wall neighbours first, then dummies: the PPE reads only the first part
         for i in range(self.capacity):
+            self.x_ref[i] = self.state.x[i]
             if self.state.kind[i] != REMOVED and self.start[self.capacity] <= self.max_entries:
                 acc = ti.Struct(k=self.start[i])
                 self.grid.for_each_neighbour(i, self.state.x[i], self.radius, M_SOLVE,
@@ -79,6 +90,20 @@ class NeighbourList(backend.FieldOwner):
     def build(self) -> int:
         """Rebuild from the grid; returns the entries needed (> max_entries: not filled)."""
         return int(self._build())
+
+    @ti.kernel
+    def max_move(self) -> float:
+        """Largest distance a particle has moved since the last build (inf for a
+        non-finite position)."""
+        self.moved[None] = 0.0
+        for i in range(self.capacity):
+            if self.state.kind[i] != REMOVED:
+                d = self.state.x[i] - self.x_ref[i]
+                d2 = d.dot(d)
+                if not d2 <= 1e30:  # NaN compares false: rebuild, and the grid removes it
+                    d2 = 1e30
+                ti.atomic_max(self.moved[None], d2)
+        return ti.sqrt(self.moved[None])
 
     @ti.func
     def for_each_neighbour(self, i, xi, re, mask: ti.template(), body: ti.template(), acc: ti.template()):

@@ -40,6 +40,9 @@ class SolverParams:
     cg_max_iter: int = 2000
     guard: float = 1.0e-3              # det C / (tr C/d)^d below which eq. (17) falls back to (1)
     pair_weights: bool = True          # keep PPE weights per neighbour pair: faster CG, more memory
+    # Verlet skin of the neighbour list, in l0: the list holds pairs within re_max + skin and
+    # is rebuilt only once some particle has moved skin/2 since the last build (0: every step)
+    skin_ratio: float = 0.3
     # CG preconditioner: "jacobi" (default), "ssor" (serial sweeps: 2-4x fewer iterations in
     # 2D, but not a win in every measured case, BENCHMARKS.md), or "auto" = SSOR for 2D on
     # the CPU with stored pair weights, else Jacobi
@@ -75,6 +78,8 @@ class SolverParams:
         if self.preconditioner in ("ssor", "twolevel") and not self.pair_weights:
             raise ValueError(f"preconditioner = {self.preconditioner!r} needs pair_weights = True "
                              "(it reads the stored weights)")
+        if not 0.0 <= self.skin_ratio <= 2.0:
+            raise ValueError(f"skin_ratio = {self.skin_ratio!r}: expected 0 <= skin <= 2 (in l0)")
         if not 0.0 < self.ssor_omega < 2.0:
             raise ValueError(f"ssor_omega = {self.ssor_omega!r}: expected 0 < omega < 2")
         if self.gamma is None:
@@ -105,6 +110,10 @@ class SolverParams:
     @property
     def re_max(self) -> float:
         return max(self.re_nd, self.re_grad, self.re_lap)
+
+    @property
+    def skin(self) -> float:
+        return self.skin_ratio * self.l0
 
     @property
     def n0_nd(self) -> float:

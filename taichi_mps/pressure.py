@@ -65,6 +65,8 @@ class PressureSystem(backend.FieldOwner):
         if self.store_weights:
             self.w_pair = ti.field(float)
             fb.dense(ti.i, nb.max_entries).place(self.w_pair)
+            self.n_pair = ti.field(ti.i32)
+            fb.dense(ti.i, self.capacity).place(self.n_pair)
         self._close_fields()
 
     # ---- free surface and diagonal -------------------------------------------------------
@@ -90,10 +92,11 @@ class PressureSystem(backend.FieldOwner):
             touch = 0
             if self.active[i]:
                 acc = ti.Struct(s=0.0, touch=0)
-                self.nb.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
-                                           ti.static(self._diag_body()), acc)
                 if ti.static(self.store_weights):
-                    self._store_pair_weights(i)
+                    self._store_pair_weights(i, acc)
+                else:
+                    self.nb.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
+                                               ti.static(self._diag_body()), acc)
                 dg = self.lap_coef * acc.s + self.compressibility * self.rho / (dt * dt)
                 touch = acc.touch
                 if dg <= 0.0:
@@ -107,17 +110,37 @@ class PressureSystem(backend.FieldOwner):
             self.label[i] = touch
 
     @ti.func
-    def _store_pair_weights(self, i):
-        # weight of each list entry in the matvec: nonzero only for unknown neighbours
-        # within the Laplacian radius (Dirichlet ones sit on the diagonal alone)
+    def _store_pair_weights(self, i, acc: ti.template()):
+        # One pass over the row's fluid and wall entries (the same sums as _diag_body).
+        # The matvec's entries -- unknown neighbours within the Laplacian radius; Dirichlet
+        # ones sit on the diagonal alone -- are moved to the front of the row by swapping,
+        # with their weights alongside: the list's skin and the Dirichlet neighbours stay
+        # behind and cost the CG nothing.  Every entry is still visited once, in order.
         k0, k1 = self.nb.solve_entries(i)
+        m = k0
+        xi = self.state.x[i]
         for k in range(k0, k1):
             j = self.nb.nbr[k]
-            w = 0.0
-            if self.active[j]:
-                rij = self.state.x[j] - self.state.x[i]
-                w = weight(rij.norm(), self.re_lap)
-            self.w_pair[k] = w
+            rij = self.state.x[j] - xi
+            r2 = rij.dot(rij)
+            # (a particle removed since the list was built keeps its entry: skip it)
+            if (M_SOLVE >> self.state.kind[j]) & 1 and r2 < self.re_lap * self.re_lap and r2 > 0.0:
+                w = weight(ti.sqrt(r2), self.re_lap)
+                acc.s += w
+                if self.active[j]:
+                    self.nb.nbr[k] = self.nb.nbr[m]
+                    self.nb.nbr[m] = j
+                    self.w_pair[m] = w
+                    m += 1
+                else:
+                    acc.touch = 1
+        self.n_pair[i] = m - k0
+
+    @ti.func
+    def pair_entries(self, i):
+        """(first, end) of row i's matvec entries (``nb.nbr[k]``, weight ``w_pair[k]``)."""
+        k0 = self.nb.start[i]
+        return k0, k0 + self.n_pair[i]
 
     def _diag_body(self):
         re = self.re_lap
@@ -238,7 +261,7 @@ class PressureSystem(backend.FieldOwner):
         """(A x)_i: diagonal times x_i minus the unknown neighbours' weighted values."""
         s = 0.0
         if ti.static(self.store_weights):
-            k0, k1 = self.nb.solve_entries(i)
+            k0, k1 = self.pair_entries(i)
             for k in range(k0, k1):
                 s += self.w_pair[k] * x[self.nb.nbr[k]]
         else:

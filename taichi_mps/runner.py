@@ -184,6 +184,8 @@ class Runner:
             "removed": self.sim.removed, "cg_total": self.sim.cg_iterations_total,
             "unconverged": self.sim.unconverged, "cg_max": self.cg_max,
             "wall_time": self.wall_time_before + self._elapsed(), "frames": self.frames})
+        # a run resumed from here builds its neighbour list at these positions: so does this one
+        self.sim.invalidate_neighbours()
         return path
 
     def _frame(self, snap):

@@ -22,6 +22,7 @@ def solver_params(scene: Scene) -> SolverParams:
         source_gradient=n.source_gradient, pressure_gradient=n.pressure_gradient,
         gamma=n.gamma, compressibility=n.compressibility, clamp_negative=n.clamp_negative,
         cg_tol=n.cg_tol, cg_max_iter=n.cg_max_iter, guard=n.guard, pair_weights=n.pair_weights,
+        skin_ratio=n.skin,
         preconditioner=n.preconditioner, ssor_omega=n.ssor_omega, collision=n.collision,
         collision_ratio=n.collision_ratio, restitution=n.restitution, dt=n.dt, courant=n.courant,
     )

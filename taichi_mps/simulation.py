@@ -60,10 +60,12 @@ class Simulation:
         self.tol = params.tolerance(self.precision)
         self.state = ParticleState(capacity or len(x), self.dim)
         self.state.load(x, kind, v=v)
-        self.grid = NeighbourGrid(self.state, domain_lo, domain_hi, params.re_max)
-        # Room for every neighbour within re_max at 1.5x the ideal lattice's count (2x in
-        # 2D, where it is cheap); a denser crowd grows the list (see _grow).
-        ideal = lattice_constants(self.dim, params.l0, params.re_max).count
+        self.skin = params.skin
+        self.radius = params.re_max + self.skin
+        self.grid = NeighbourGrid(self.state, domain_lo, domain_hi, self.radius)
+        # Room for every neighbour within the list radius at 1.5x the ideal lattice's count
+        # (2x in 2D, where it is cheap); a denser crowd grows the list (see _build_list).
+        ideal = lattice_constants(self.dim, params.l0, self.radius).count
         self._make_workers(int(self.state.capacity * ideal * (2.0 if self.dim == 2 else 1.5)) + 64)
         self.time = 0.0
         self.steps = 0
@@ -74,7 +76,7 @@ class Simulation:
         self.health = HealthCheck(self.state, params.l0, solids)
         self._saved = None
         # Particles outside the domain at start are removed now, not in the middle of a step.
-        self.removed += self.grid.build()
+        self.removed += self.rebuild_neighbours()
 
     def _make_workers(self, entries: int):
         """The neighbour list and everything that reads it (rebuilt when the list grows)."""
@@ -82,7 +84,7 @@ class Simulation:
         for old in ("kernels", "ppe", "nlist"):
             if hasattr(self, old):
                 getattr(self, old).release()
-        self.nlist = NeighbourList(self.state, self.grid, p.re_max, entries)
+        self.nlist = NeighbourList(self.state, self.grid, self.radius, entries)
         self.ppe = PressureSystem(self.state, self.grid, self.nlist, p, store_weights=p.pair_weights)
         self.kernels = StepKernels(self.state, self.grid, self.nlist, p)
         self._make_solver(getattr(self, "coarse", None) and self.coarse.band_entries)
@@ -116,7 +118,23 @@ class Simulation:
         """Grid and neighbour list at the current positions; returns particles removed."""
         removed = self.grid.build()
         self._build_list()
+        self._list_valid = True
+        self.list_builds = getattr(self, "list_builds", 0) + 1
         return removed
+
+    def refresh_neighbours(self) -> int:
+        """Rebuild the list if a particle has moved half the skin since it was built (or
+        always, with no skin); returns particles removed.  Between rebuilds every pair
+        within re_max is still in the list, so the operators see exactly the pairs a fresh
+        search would find."""
+        if self.skin > 0.0 and self._list_valid and 2.0 * self.nlist.max_move() < self.skin:
+            return 0
+        return self.rebuild_neighbours()
+
+    def invalidate_neighbours(self):
+        """Make the next step rebuild the list (after undo, or at a checkpoint so that a
+        resumed run and the uninterrupted one build it at the same step)."""
+        self._list_valid = False
 
     def _build_list(self):
         need = self.nlist.build()
@@ -159,15 +177,16 @@ class Simulation:
         mark = timer or _no_timer
         self.health.save()
         self._saved = (self.time, self.steps, self.removed, self.cg_iterations_total, self.unconverged, self.last)
-        removed = self.grid.build()
+        removed = self.refresh_neighbours()
+        k = self.kernels  # (rebuilt if the list grew)
         mark("grid")
         k.explicit(dt)
         if p.collision:
             k.collision(dt)
         mark("explicit")
-        # r* differs from r by up to C*l0: rebuild so every radius is searched exactly
-        removed += self.rebuild_neighbours()
-        k = self.kernels  # (rebuilt if the list grew)
+        # r* differs from r by up to C*l0
+        removed += self.refresh_neighbours()
+        k = self.kernels
         mark("grid")
         k.number_density()
         self.ppe.mark_rows(dt)
@@ -196,6 +215,7 @@ class Simulation:
         if self._saved is None:
             raise RuntimeError("no step to undo")
         self.health.restore()
+        self.invalidate_neighbours()
         (self.time, self.steps, self.removed, self.cg_iterations_total, self.unconverged,
          self.last) = self._saved
         self._saved = None

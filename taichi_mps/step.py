@@ -19,8 +19,8 @@ from .state import FLUID, M_ALL, M_SOLVE, REMOVED
 @ti.data_oriented
 class StepKernels(backend.FieldOwner):
     def __init__(self, state, grid, nb, p):
-        """``grid`` serves the explicit part (positions r^n); ``nb`` -- the per-step list
-        built at r*, or the grid -- serves number density and the pressure gradient."""
+        """``nb`` -- the Verlet list, or the grid itself -- serves every neighbour loop;
+        its radius covers every one used here."""
         self.state = state
         self.grid = grid
         self.nb = nb
@@ -53,7 +53,7 @@ class StepKernels(backend.FieldOwner):
             if self.state.kind[i] == FLUID:
                 a = ti.Vector(self.gravity)
                 if ti.static(self.nu > 0.0):
-                    a += self.nu * operators.laplacian(self.grid, i, self.state.v, self.re_lap,
+                    a += self.nu * operators.laplacian(self.nb, i, self.state.v, self.re_lap,
                                                        self.n0_lap, self.lam_lap, M_ALL)
                 self.acc[i] = a
         for i in range(self.capacity):
@@ -84,8 +84,8 @@ class StepKernels(backend.FieldOwner):
             dv = ti.Vector.zero(float, self.dim)
             if self.state.kind[i] == FLUID:
                 acc = ti.Struct(dv=ti.Vector.zero(float, self.dim))
-                self.grid.for_each_neighbour(i, self.state.x[i], self.coll_dist, M_ALL,
-                                             ti.static(self._collision_body()), acc)
+                self.nb.for_each_neighbour(i, self.state.x[i], self.coll_dist, M_ALL,
+                                           ti.static(self._collision_body()), acc)
                 dv = acc.dv
             self.acc[i] = dv
         for i in range(self.capacity):

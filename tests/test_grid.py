@@ -3,7 +3,9 @@ import numpy as np
 import pytest
 import taichi as ti
 
+from taichi_mps import builder
 from taichi_mps.grid import NeighbourGrid
+from taichi_mps.params import SolverParams
 from taichi_mps.state import DUMMY, FLUID, M_ALL, M_FLUID, REMOVED, WALL, ParticleState
 
 K = 160  # room for every neighbour in these tests
@@ -149,6 +151,60 @@ def test_neighbour_list_matches_brute_force(dim, f64):
     for i in range(0, n, 37):
         row = kind[nbr[st[i]:st[i + 1]]]
         assert np.all(row[: ns[i]] != DUMMY) and np.all(row[ns[i]:] == DUMMY)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_verlet_list_stays_exact_while_moves_are_under_half_the_skin(dim, f64):
+    from taichi_mps.nlist import NeighbourList
+
+    rng = np.random.default_rng(5)
+    n = 600
+    x = rng.uniform(0.1, 0.9, (n, dim))
+    kind = rng.choice([FLUID, WALL, DUMMY], n).astype(np.int32)
+    state = ParticleState(n, dim)
+    state.load(x, kind)
+    re, skin = 0.12, 0.04
+    grid = NeighbourGrid(state, np.zeros(dim), np.ones(dim), re + skin)
+    grid.build()
+    nl = NeighbourList(state, grid, re + skin, 200 * n)
+    nl.build()
+    assert nl.max_move() == 0.0
+    # every particle moves just under skin/2 in a random direction
+    d = rng.normal(size=(n, dim))
+    d *= 0.499 * skin / np.linalg.norm(d, axis=1, keepdims=True)
+    moved = x + d
+    state.x.from_numpy(moved)
+    assert 0.49 * skin < nl.max_move() < 0.5 * skin
+    col = Collector(grid, nl)
+    for mask in (M_ALL, M_FLUID):
+        col.collect(re, mask)
+        assert col.lists() == brute(moved, kind, re, mask)
+    # a non-finite position asks for a rebuild
+    bad = moved.copy()
+    bad[7] = np.nan
+    state.x.from_numpy(bad)
+    assert not nl.max_move() < 1.0
+
+
+def test_verlet_skin_changes_nothing_but_round_off(f64):
+    """A dam break run with the skin (list rebuilt now and then) and without (every step)
+    gives the same particles to round-off: the skin is a saving, not an approximation."""
+    from helpers import make_sim
+
+    fluid = builder.fluid_box([0.0, 0.0], [0.2, 0.4], 0.02)
+    walls = builder.tank([0.0, 0.0], [0.8, 0.5], 0.02)
+    x, kind = builder.combine(fluid, walls)
+    out = {}
+    for skin in (0.0, 0.3):
+        p = SolverParams(dim=2, l0=0.02, dt=1e-3, skin_ratio=skin)
+        sim = make_sim((x, kind, p, [-0.2, -0.2], [1.0, 0.8]))
+        for _ in range(60):
+            sim.step()
+        out[skin] = (sim.state.x.to_numpy(), sim.list_builds, sim.steps)
+    (x0, builds0, steps), (x1, builds1, _) = out[0.0], out[0.3]
+    assert builds0 == 2 * steps + 1           # two per step, and one at the start
+    assert builds1 < 0.5 * builds0, builds1    # the skin skips most of them
+    assert np.abs(x0 - x1).max() < 1e-9 * 0.02
 
 
 def test_simulation_grows_an_undersized_list(f64):
