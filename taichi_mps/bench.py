@@ -90,13 +90,16 @@ class PhaseTimer:
         self.t = now
 
 
-def run_case(case: Case, steps: int, warmup: int, preconditioner=None) -> dict:
+def run_case(case: Case, steps: int, warmup: int, preconditioner=None, skin=None) -> dict:
     x, kind, p, lo, hi = case.make()
     if preconditioner:
         p = p.with_(preconditioner=preconditioner)
+    if skin is not None:
+        p = p.with_(skin_ratio=skin)
     sim = Simulation(x, kind, p, lo, hi)
     for _ in range(warmup):
         sim.step()
+    builds0 = sim.list_builds
     timer = PhaseTimer()
     its = []
     t0 = time.perf_counter()
@@ -113,7 +116,8 @@ def run_case(case: Case, steps: int, warmup: int, preconditioner=None) -> dict:
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     out = {
         "case": case.name, "l0": case.l0, "particles": n, "particles_by_kind": counts,
-        "preconditioner": sim.pcg.preconditioner,
+        "preconditioner": sim.pcg.preconditioner, "skin": p.skin_ratio,
+        "list_builds_per_step": (sim.list_builds - builds0) / steps,
         "steps": steps, "dt": p.dt, "ms_per_step": ms, "particle_steps_per_s": n * steps / wall,
         "cg_iterations_mean": float(np.mean(its)), "cg_iterations_max": int(np.max(its)),
         "ms_per_cg_iteration": cg_ms / max(np.mean(its), 1e-9),
@@ -165,16 +169,18 @@ def main(argv):
     p.add_argument("--warmup", type=int, default=10)
     p.add_argument("--json", metavar="FILE")
     p.add_argument("--preconditioner", choices=("auto", "jacobi", "ssor", "twolevel"), default=None,
-                   help="CG preconditioner (default: each case's, i.e. jacobi)")
+                   help="CG preconditioner (default: each case's, i.e. auto)")
+    p.add_argument("--skin", type=float, default=None, metavar="L0",
+                   help="Verlet skin of the neighbour list in l0 (default: each case's, 0.3; 0: rebuilt every step)")
     a = p.parse_args(argv)
     cases = select(a.case)
     backend.init(arch=a.arch, precision=a.precision)
     results = []
     head = (f"{'case':15s} {'l0':>7s} {'particles':>9s} {'F/W/D':>16s} {'ms/step':>8s} {'p-steps/s':>10s} "
-            f"{'CG it':>6s} {'max':>5s} {'ms/it':>6s} {'M':>6s}  phases % (grid expl dens src cg pgrad)  B/particle")
+            f"{'CG it':>6s} {'max':>5s} {'ms/it':>6s} {'M':>8s} {'lists':>5s}  phases % (grid expl dens src cg pgrad)  B/particle")
     print(head)
     for c in cases:
-        r = run_case(c, a.steps, a.warmup, a.preconditioner)
+        r = run_case(c, a.steps, a.warmup, a.preconditioner, a.skin)
         results.append(r)
         k = r["particles_by_kind"]
         ph = r["phases_ms"]
@@ -182,7 +188,7 @@ def main(argv):
         share = " ".join(f"{100 * ph[q] / tot:4.0f}" for q in PHASES[:-1])
         print(f"{r['case']:15s} {r['l0']:7.4g} {r['particles']:9d} {k['fluid']:>6d}/{k['wall']}/{k['dummy']:<5d} "
               f"{r['ms_per_step']:8.2f} {r['particle_steps_per_s']:10.0f} {r['cg_iterations_mean']:6.1f} "
-              f"{r['cg_iterations_max']:5d} {r['ms_per_cg_iteration']:6.3f} {r['preconditioner']:>6s}  {share}  "
+              f"{r['cg_iterations_max']:5d} {r['ms_per_cg_iteration']:6.3f} {r['preconditioner']:>8s} {r['list_builds_per_step']:5.2f}  {share}  "
               f"{r['field_bytes_per_particle']:6.0f}", flush=True)
     if a.json:
         from .io.atomic import write_json

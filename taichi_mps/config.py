@@ -99,8 +99,8 @@ class Numerics:
     pair_weights: bool = spec(True, kind=bool, doc="store PPE weights per pair: ~5x faster CG in 3D, ~2.4 KB/particle")
     skin: float = spec(0.3, kind=float, lo=0.0, hi=2.0,
                        doc="Verlet skin of the neighbour list in l0 (rebuilt after a skin/2 move); 0: every step")
-    preconditioner: str = spec("jacobi", kind=str, choices=("jacobi", "ssor", "auto"),
-                               doc="CG preconditioner; auto: SSOR in 2D on the CPU with pair weights, else Jacobi")
+    preconditioner: str = spec("auto", kind=str, choices=("auto", "jacobi", "ssor", "twolevel"),
+                               doc="CG preconditioner; auto: twolevel on the CPU with pair weights, else Jacobi")
     ssor_omega: float = spec(1.7, kind=float, lo=0.0, lo_open=True, hi=1.99,
                              doc="SSOR relaxation factor")
     collision: bool = spec(True, kind=bool)

@@ -43,10 +43,12 @@ class SolverParams:
     # Verlet skin of the neighbour list, in l0: the list holds pairs within re_max + skin and
     # is rebuilt only once some particle has moved skin/2 since the last build (0: every step)
     skin_ratio: float = 0.3
-    # CG preconditioner: "jacobi" (default), "ssor" (serial sweeps: 2-4x fewer iterations in
-    # 2D, but not a win in every measured case, BENCHMARKS.md), or "auto" = SSOR for 2D on
-    # the CPU with stored pair weights, else Jacobi
-    preconditioner: str = "jacobi"
+    # CG preconditioner: "jacobi", "ssor" (serial sweeps: 2-4x fewer iterations in 2D, not a
+    # win in every measured case), "twolevel" (Jacobi plus a coarse correction on the grid
+    # cells: ~25 iterations at every size measured, the fastest in every CPU case of
+    # BENCHMARKS.md) or "auto" (default) = twolevel on the CPU with stored pair weights,
+    # Jacobi otherwise (a GPU: the coarse solve is serial)
+    preconditioner: str = "auto"
     ssor_omega: float = 1.7
     # collision model (Koshizuka's): on by default -- without it a spray particle landing on
     # a wall at metres per second penetrates it and the step blows up (measured, README)
@@ -138,15 +140,16 @@ class SolverParams:
         return int(math.ceil(self.surface_count_ratio * lattice_constants(self.dim, self.l0, self.re_nd).count))
 
     def resolved_preconditioner(self, device_arch: str) -> str:
-        """``auto``: SSOR in 2D on a CPU backend with stored pair weights, Jacobi otherwise.
+        """``auto``: the two-level preconditioner on a CPU backend with stored pair
+        weights, Jacobi otherwise.
 
-        Measured (BENCHMARKS.md): in 2D SSOR cuts CG iterations 2-4x for ~2x the cost per
-        iteration; in 3D (~120 neighbours a row) the sweeps cost more than the iterations
-        saved; on a GPU its serial sweeps are no use."""
+        Measured (BENCHMARKS.md): on the CPU two-level PCG needs ~25 iterations at every
+        size from 584 to 125k particles, 2D and 3D, and is the fastest in every case; its
+        coarse factorisation and solves are serial, no use on a GPU."""
         if self.preconditioner != "auto":
             return self.preconditioner
         cpu = device_arch in ("x64", "arm64")
-        return "ssor" if self.pair_weights and cpu and self.dim == 2 else "jacobi"
+        return "twolevel" if self.pair_weights and cpu else "jacobi"
 
     def tolerance(self, precision: str) -> float:
         if self.cg_tol is not None:

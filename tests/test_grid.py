@@ -122,19 +122,25 @@ def test_prefix_sum_over_many_blocks(f64):
         assert set(members) == set(np.flatnonzero(ci[:, 0] + 40 * ci[:, 1] == c))
 
 
+def random_cloud(seed, n, dim, lo, hi, cell):
+    """n particles of random kinds uniform in [lo, hi)^dim, and a grid built over them."""
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(lo, hi, (n, dim))
+    kind = rng.choice([FLUID, WALL, DUMMY], n).astype(np.int32)
+    state = ParticleState(n, dim)
+    state.load(x, kind)
+    grid = NeighbourGrid(state, np.zeros(dim), np.ones(dim), cell)
+    grid.build()
+    return rng, x, kind, state, grid
+
+
 @pytest.mark.parametrize("dim", [2, 3])
 def test_neighbour_list_matches_brute_force(dim, f64):
     from taichi_mps.nlist import NeighbourList
 
-    rng = np.random.default_rng(21)
     n = 700
-    x = rng.uniform(0, 1, (n, dim))
-    kind = rng.choice([FLUID, WALL, DUMMY], n).astype(np.int32)
-    state = ParticleState(n, dim)
-    state.load(x, kind)
     re = 0.15 if dim == 2 else 0.2
-    grid = NeighbourGrid(state, np.zeros(dim), np.ones(dim), re)
-    grid.build()
+    rng, x, kind, state, grid = random_cloud(21, n, dim, 0.0, 1.0, re)
     small = NeighbourList(state, grid, re, 10)
     need = small.build()
     assert need > 10  # too small: reports what it needs and fills nothing
@@ -157,15 +163,9 @@ def test_neighbour_list_matches_brute_force(dim, f64):
 def test_verlet_list_stays_exact_while_moves_are_under_half_the_skin(dim, f64):
     from taichi_mps.nlist import NeighbourList
 
-    rng = np.random.default_rng(5)
     n = 600
-    x = rng.uniform(0.1, 0.9, (n, dim))
-    kind = rng.choice([FLUID, WALL, DUMMY], n).astype(np.int32)
-    state = ParticleState(n, dim)
-    state.load(x, kind)
     re, skin = 0.12, 0.04
-    grid = NeighbourGrid(state, np.zeros(dim), np.ones(dim), re + skin)
-    grid.build()
+    rng, x, kind, state, grid = random_cloud(5, n, dim, 0.1, 0.9, re + skin)
     nl = NeighbourList(state, grid, re + skin, 200 * n)
     nl.build()
     assert nl.max_move() == 0.0
