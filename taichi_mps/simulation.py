@@ -103,7 +103,11 @@ class Simulation:
             # (2D) or one plane (3D) of cells
             band_entries = band_entries or max(4096, 16 * self.state.capacity)
             self.coarse = CoarseCorrection(self.grid, self.state.capacity, band_entries)
-        self.pcg = PCG(self.state.capacity, preconditioner=kind, omega=p.ssor_omega, coarse=self.coarse)
+        # Two iterations a launch, not eight: each unrolled copy of the coarse solve costs
+        # ~2 s of JIT (batch 8: ~17 s to compile, batch 2: ~5 s, measured), and the extra
+        # launches cost ~0.1 ms each against a ~0.7 ms iteration.
+        batch = 2 if kind == "twolevel" else 8
+        self.pcg = PCG(self.state.capacity, preconditioner=kind, omega=p.ssor_omega, coarse=self.coarse, batch=batch)
 
     def _solve(self):
         p = self.params

@@ -136,14 +136,43 @@ def _tank(l0=0.025):
     return p, x, kind, lo, hi
 
 
+def jacobi_pcg_iterations(A, b, tol):
+    """Iterations of textbook Jacobi-PCG from x = 0 to |r| <= tol |b| (numpy reference)."""
+    d = np.diag(A)
+    x = np.zeros_like(b)
+    r = b.copy()
+    z = r / d
+    s = z.copy()
+    rz = r @ z
+    it = 0
+    while r @ r > tol * tol * (b @ b):
+        q = A @ s
+        alpha = rz / (s @ q)
+        x += alpha * s
+        r -= alpha * q
+        z = r / d
+        rz, rz_old = r @ z, rz
+        s = z + rz / rz_old * s
+        it += 1
+    return it
+
+
 def test_twolevel_iterations_do_not_grow_with_resolution(f64):
     """The coarse correction removes the smooth modes: at half the spacing (4x the
-    unknowns) Jacobi's iterations grow ~1.5-2x; the two-level ones barely move."""
-    coarse = _iterations(*_tank(0.025), ("jacobi", "twolevel"))
-    fine = _iterations(*_tank(0.0125), ("jacobi", "twolevel"))
-    assert fine["jacobi"] > 1.4 * coarse["jacobi"], (coarse, fine)
-    assert fine["twolevel"] < 1.15 * coarse["twolevel"], (coarse, fine)
-    assert fine["twolevel"] < 0.5 * fine["jacobi"], (coarse, fine)
+    unknowns) Jacobi's iterations (numpy, on the densely assembled PPE) grow ~1.5-2x; the
+    two-level ones barely move."""
+    its = {}
+    for l0 in (0.025, 0.0125):
+        p, x, kind, lo, hi = _tank(l0)
+        A, active, nd = assemble(x, kind, p, 1e-3)
+        n0 = lattice_constants(2, p.l0, p.re_nd).n0
+        b = 0.2 * p.rho / 1e-3 ** 2 * (nd - n0) / n0
+        its[l0] = (jacobi_pcg_iterations(A, b[active], 1e-10),
+                   _iterations(p, x, kind, lo, hi, ("twolevel",))["twolevel"])
+    (j1, t1), (j2, t2) = its[0.025], its[0.0125]
+    assert j2 > 1.4 * j1, its
+    assert t2 < 1.15 * t1, its
+    assert t2 < 0.5 * j2, its
 
 
 def test_twolevel_grows_its_band_storage(f64):
