@@ -100,7 +100,7 @@ class Numerics:
     skin: float = spec(0.3, kind=float, lo=0.0, hi=2.0,
                        doc="Verlet skin of the neighbour list in l0 (rebuilt after a skin/2 move); 0: every step")
     preconditioner: str = spec("auto", kind=str, choices=("auto", "jacobi", "ssor", "twolevel"),
-                               doc="CG preconditioner; auto: twolevel on the CPU with pair weights, else Jacobi")
+                               doc="CG preconditioner; auto: twolevel on the CPU with pair weights from 3000 fluid+wall particles, else Jacobi")
     ssor_omega: float = spec(1.7, kind=float, lo=0.0, lo_open=True, hi=1.99,
                              doc="SSOR relaxation factor")
     collision: bool = spec(True, kind=bool)

@@ -13,6 +13,11 @@ SOURCES = ("pnd", "divergence", "mixed")
 GRADIENTS = ("standard", "corrected")
 
 
+# fluid + wall particles from which ``auto`` picks the two-level preconditioner (the
+# measured crossover lies between 1,698 and 5,888; BENCHMARKS.md entry 8)
+TWOLEVEL_MIN_UNKNOWNS = 3000
+
+
 @dataclass(frozen=True)
 class SolverParams:
     """Parameters of the MPS step (defaults: the best method measured, see README)."""
@@ -45,9 +50,9 @@ class SolverParams:
     skin_ratio: float = 0.3
     # CG preconditioner: "jacobi", "ssor" (serial sweeps: 2-4x fewer iterations in 2D, not a
     # win in every measured case), "twolevel" (Jacobi plus a coarse correction on the grid
-    # cells: ~25 iterations at every size measured, the fastest in every CPU case of
-    # BENCHMARKS.md) or "auto" (default) = twolevel on the CPU with stored pair weights,
-    # Jacobi otherwise (a GPU: the coarse solve is serial)
+    # cells: ~25 iterations at every size measured) or "auto" (default): twolevel on the CPU
+    # with stored pair weights for TWOLEVEL_MIN_UNKNOWNS or more fluid + wall particles,
+    # Jacobi otherwise (small systems; a GPU, where the coarse solve would run serially)
     preconditioner: str = "auto"
     ssor_omega: float = 1.7
     # collision model (Koshizuka's): on by default -- without it a spray particle landing on
@@ -139,17 +144,21 @@ class SolverParams:
             return 0
         return int(math.ceil(self.surface_count_ratio * lattice_constants(self.dim, self.l0, self.re_nd).count))
 
-    def resolved_preconditioner(self, device_arch: str) -> str:
-        """``auto``: the two-level preconditioner on a CPU backend with stored pair
-        weights, Jacobi otherwise.
+    def resolved_preconditioner(self, device_arch: str, unknowns: int = TWOLEVEL_MIN_UNKNOWNS) -> str:
+        """``auto``: the two-level preconditioner on a CPU backend with stored pair weights
+        and at least ``TWOLEVEL_MIN_UNKNOWNS`` fluid + wall particles (``unknowns``),
+        Jacobi otherwise.
 
-        Measured (BENCHMARKS.md): on the CPU two-level PCG needs ~25 iterations at every
-        size from 584 to 125k particles, 2D and 3D, and is the fastest in every case; its
-        coarse factorisation and solves are serial, no use on a GPU."""
+        Measured (BENCHMARKS.md, entry 8): two-level PCG needs ~25 iterations at every size
+        from 584 to 125k particles, Jacobi 37 to 315; the step is 2.2x faster with it at
+        5,888 fluid + wall particles in 2D and 1.1-1.8x in every 3D case, but slower at
+        1,698 (18.5 vs 16.7 ms) and 384 (8.0 vs 4.5 ms), where Jacobi's few cheap
+        iterations beat the coarse solve's fixed cost.  Its coarse factorisation and
+        solves are serial: no use on a GPU."""
         if self.preconditioner != "auto":
             return self.preconditioner
         cpu = device_arch in ("x64", "arm64")
-        return "twolevel" if self.pair_weights and cpu else "jacobi"
+        return "twolevel" if self.pair_weights and cpu and unknowns >= TWOLEVEL_MIN_UNKNOWNS else "jacobi"
 
     def tolerance(self, precision: str) -> float:
         if self.cg_tol is not None:

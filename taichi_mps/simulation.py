@@ -18,7 +18,7 @@ from .linalg import PCG, CoarseStorageShort, SolveInfo
 from .nlist import NeighbourList
 from .params import SolverParams
 from .pressure import PressureSystem
-from .state import ParticleState
+from .state import FLUID, WALL, ParticleState
 from .step import StepKernels
 from .weights import lattice_constants
 
@@ -59,6 +59,8 @@ class Simulation:
         self.precision = backend.current()["precision"]
         self.tol = params.tolerance(self.precision)
         self.state = ParticleState(capacity or len(x), self.dim)
+        kinds = np.asarray(kind)
+        self._unknowns = int(((kinds == FLUID) | (kinds == WALL)).sum())
         self.state.load(x, kind, v=v)
         self.skin = params.skin
         self.radius = params.re_max + self.skin
@@ -96,7 +98,7 @@ class Simulation:
         for old in ("pcg", "coarse"):
             if getattr(self, old, None) is not None:
                 getattr(self, old).release()
-        kind = p.resolved_preconditioner(backend.current()["device_arch"])
+        kind = p.resolved_preconditioner(backend.current()["device_arch"], self._unknowns)
         self.coarse = None
         if kind == "twolevel":
             # ~ n_coarse * bandwidth: aggregates of a few l0 across, a band of one row
