@@ -217,6 +217,9 @@ class Runner:
             "wall_time_s": wall,
             "particle_steps_per_s": present * steps_here / max(self._elapsed(), 1e-9),
             "cg_iterations": {"mean": sim.cg_iterations_total / max(sim.steps, 1), "max": self.cg_max},
+            # what numerics.preconditioner = "auto" resolved to for this run
+            "preconditioner": sim.pcg.preconditioner,
+            "neighbour_list_builds": sim.list_builds,
             "unconverged_solves": sim.unconverged,
             "removed_particles": sim.removed,
             "frames": self.frames,

@@ -35,6 +35,9 @@ def test_cli_run_writes_documented_outputs(tmp_path):
     assert s["status"] == "completed" and s["particles"] == {"fluid": 400, "wall": 144, "dummy": 160, "total": 704}
     assert s["probes"]["p_bottom"]["reference"] == 4905.0
     assert s["config"]["numerics"]["source"] == "mixed"
+    # 544 fluid + wall particles: auto keeps Jacobi; the list is not rebuilt every step
+    assert s["config"]["numerics"]["preconditioner"] == "auto" and s["preconditioner"] == "jacobi"
+    assert 1 <= s["neighbour_list_builds"] < 2 * s["steps"]
     series = read_pvd(out / "particles" / "particles.pvd")
     assert [t for t, _ in series] == pytest.approx([0.0, 0.05, 0.1], abs=1e-9)
     data = read_vtp(series[-1][1])
