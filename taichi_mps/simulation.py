@@ -43,7 +43,8 @@ def _no_timer(phase):
 class Simulation:
     """An MPS simulation of the particles ``x`` (N, dim) of kinds ``kind`` in a domain box.
 
-    Particles leaving ``[domain_lo, domain_hi)`` are removed and counted.
+    Particles leaving ``[domain_lo, domain_hi)`` are removed and counted, at the next
+    rebuild of the neighbour list (within half a skin of motion).
     """
 
     def __init__(self, x, kind, params: SolverParams, domain_lo, domain_hi, v=None, capacity=None,
