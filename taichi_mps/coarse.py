@@ -46,15 +46,6 @@ class CoarseCorrection(backend.FieldOwner):
         self._close_fields()
 
     # ---- the aggregates ------------------------------------------------------------------
-    @ti.func
-    def _cell_coords(self, c):
-        cc = ti.Vector.zero(ti.i32, self.dim)
-        rest = c
-        for k in ti.static(range(self.dim)):
-            cc[k] = rest % self.grid.ncell[None][k]
-            rest = rest // self.grid.ncell[None][k]
-        return cc
-
     @ti.kernel
     def prepare(self, op: ti.template()) -> ti.i32:
         """Number the cells holding an unknown and find the bandwidth of ``E``; returns
@@ -76,7 +67,7 @@ class CoarseCorrection(backend.FieldOwner):
                         has = 1
                 self.cmap[c] = has - 1  # 0: to be numbered (each cell is visited once), -1: none
                 if has:
-                    cc = self._cell_coords(c)
+                    cc = self.grid.unflat(c)
                     lo = ti.min(lo, cc)
                     hi = ti.max(hi, cc)
             ext = ti.max(hi - lo + 1, 0)
@@ -103,15 +94,11 @@ class CoarseCorrection(backend.FieldOwner):
                     n += 1
             bw = 0
             for row in range(n):
-                c0 = self._cell_coords(self.ccell[row])
+                c0 = self.grid.unflat(self.ccell[row])
                 lowest = row
                 for off in ti.grouped(ti.ndrange(*(((-1, 2),) * self.dim))):
                     cc = c0 + off
-                    inside = True
-                    for k in ti.static(range(self.dim)):
-                        if cc[k] < 0 or cc[k] >= self.grid.ncell[None][k]:
-                            inside = False
-                    if inside:
+                    if self.grid.in_box(cc):
                         m = self.cmap[self.grid._flat(cc)]
                         if m >= 0:
                             lowest = ti.min(lowest, m)
@@ -121,10 +108,10 @@ class CoarseCorrection(backend.FieldOwner):
         return self.nc[None] * (self.bw[None] + 1)
 
     @ti.func
-    def _at(self, row, col, bw):
-        # band storage of the lower triangle, row-major, bw + 1 entries a row:
-        # row * (bw + 1) + (col - row + bw)
-        return row * bw + bw + col
+    def _base(self, row, bw):
+        # band storage of the lower triangle, row-major, bw + 1 entries a row: entry
+        # (row, col) at row * (bw + 1) + (col - row + bw) = _base(row) + col
+        return row * bw + bw
 
     @ti.func
     def _dot(self, f: ti.template(), a, g: ti.template(), b, lo, hi):
@@ -163,19 +150,18 @@ class CoarseCorrection(backend.FieldOwner):
                 for s in range(self.grid.cell_start[c], self.grid.cell_start[c + 1]):
                     i = self.grid.sorted_ids[s]
                     if op.active[i]:
-                        self.band[self._at(row, row, bw)] += op.diag[i]
+                        self.band[self._base(row, bw) + row] += op.diag[i]
                         k0, k1 = op.pair_entries(i)
                         for k in range(k0, k1):
                             col = self.cmap[self.grid.cell_of[op.nb.nbr[k]]]
                             if col <= row:
-                                self.band[self._at(row, col, bw)] -= op.lap_coef * op.w_pair[k]
+                                self.band[self._base(row, bw) + col] -= op.lap_coef * op.w_pair[k]
             ok = 1
             for row in range(n):
-                # entry (row, k) of the band sits at base(row) + k
-                base_r = row * bw + bw
+                base_r = self._base(row, bw)
                 k_lo = ti.max(0, row - bw)
                 for col in range(k_lo, row + 1):
-                    base_c = col * bw + bw
+                    base_c = self._base(col, bw)
                     s = self.band[base_r + col] - self._dot(self.band, base_r, self.band, base_c,
                                                                     ti.max(k_lo, col - bw), col)
                     if col == row:
@@ -206,14 +192,14 @@ class CoarseCorrection(backend.FieldOwner):
                         if op.active[i]:
                             s += r[i]
                     # forward substitution L y = Z^T r, fused with the restriction
-                    base_r = row * bw + bw
+                    base_r = self._base(row, bw)
                     s -= self._dot(self.band, base_r, self.rc, 0, ti.max(0, row - bw), row)
                     self.rc[row] = s / self.band[base_r + row]
                 # back substitution L^T x = y by columns of L^T (rows of L): contiguous
                 # reads and independent updates
                 for t in range(n):
                     row = n - 1 - t
-                    base_r = row * bw + bw
+                    base_r = self._base(row, bw)
                     xr = self.rc[row] / self.band[base_r + row]
                     self.rc[row] = xr
                     for k in range(ti.max(0, row - bw), row):

@@ -94,6 +94,25 @@ class NeighbourGrid(backend.FieldOwner):
         return idx
 
     @ti.func
+    def unflat(self, c):
+        """Integer cell coordinates of flat cell index ``c`` (the inverse of ``_flat``)."""
+        cc = ti.Vector.zero(ti.i32, self.dim)
+        rest = c
+        for k in ti.static(range(self.dim)):
+            cc[k] = rest % self.ncell[None][k]
+            rest = rest // self.ncell[None][k]
+        return cc
+
+    @ti.func
+    def in_box(self, cc):
+        """Whether integer cell coordinates ``cc`` name a cell of the grid."""
+        ok = True
+        for k in ti.static(range(self.dim)):
+            if cc[k] < 0 or cc[k] >= self.ncell[None][k]:
+                ok = False
+        return ok
+
+    @ti.func
     def cell_coords(self, xi):
         """Integer cell coordinates of a position, and whether they lie inside the box."""
         f = (xi - self.lo[None]) * self.inv_h[None]
@@ -164,11 +183,7 @@ class NeighbourGrid(backend.FieldOwner):
         if inside:
             for off in ti.grouped(ti.ndrange(*(((-1, 2),) * self.dim))):
                 cc = c0 + off
-                ok = True
-                for k in ti.static(range(self.dim)):
-                    if cc[k] < 0 or cc[k] >= self.ncell[None][k]:
-                        ok = False
-                if ok:
+                if self.in_box(cc):
                     c = self._flat(cc)
                     for s in range(self.cell_start[c], self.cell_start[c + 1]):
                         j = self.sorted_ids[s]

@@ -139,7 +139,7 @@ class PressureSystem(backend.FieldOwner):
     @ti.func
     def pair_entries(self, i):
         """(first, end) of row i's matvec entries (``nb.nbr[k]``, weight ``w_pair[k]``)."""
-        k0 = self.nb.start[i]
+        k0, _ = self.nb.solve_entries(i)
         return k0, k0 + self.n_pair[i]
 
     def _diag_body(self):

@@ -65,6 +65,8 @@ class Simulation:
         self.state.load(x, kind, v=v)
         self.skin = params.skin
         self.radius = params.re_max + self.skin
+        self.list_builds = 0
+        self._list_valid = False
         self.grid = NeighbourGrid(self.state, domain_lo, domain_hi, self.radius)
         # Room for every neighbour within the list radius at 1.5x the ideal lattice's count
         # (2x in 2D, where it is cheap); a denser crowd grows the list (see _build_list).
@@ -89,7 +91,7 @@ class Simulation:
                 getattr(self, old).release()
         self.nlist = NeighbourList(self.state, self.grid, self.radius, entries)
         self.ppe = PressureSystem(self.state, self.grid, self.nlist, p, store_weights=p.pair_weights)
-        self.kernels = StepKernels(self.state, self.grid, self.nlist, p)
+        self.kernels = StepKernels(self.state, self.nlist, p)
         self._make_solver(getattr(self, "coarse", None) and self.coarse.band_entries)
 
     def _make_solver(self, band_entries=None):
@@ -126,7 +128,7 @@ class Simulation:
         removed = self.grid.build()
         self._build_list()
         self._list_valid = True
-        self.list_builds = getattr(self, "list_builds", 0) + 1
+        self.list_builds += 1
         return removed
 
     def refresh_neighbours(self) -> int:
@@ -191,7 +193,7 @@ class Simulation:
         if p.collision:
             k.collision(dt)
         mark("explicit")
-        # r* differs from r by up to C*l0
+        # the explicit move took every particle to r*: check the skin again
         removed += self.refresh_neighbours()
         k = self.kernels
         mark("grid")

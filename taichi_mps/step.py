@@ -18,11 +18,10 @@ from .state import FLUID, M_ALL, M_SOLVE, REMOVED
 
 @ti.data_oriented
 class StepKernels(backend.FieldOwner):
-    def __init__(self, state, grid, nb, p):
+    def __init__(self, state, nb, p):
         """``nb`` -- the Verlet list, or the grid itself -- serves every neighbour loop;
         its radius covers every one used here."""
         self.state = state
-        self.grid = grid
         self.nb = nb
         self.dim = state.dim
         self.capacity = state.capacity
