@@ -2,8 +2,8 @@
 import sys, time
 from taichi_mps import backend
 backend.init(arch="cpu", precision="f64")
-from taichi_mps.bench import select
-from taichi_mps.simulation import Simulation
+from taichi_mps.app.bench import select
+from taichi_mps.solver.simulation import Simulation
 l0 = float(sys.argv[1]); T = float(sys.argv[2])
 (case,) = select([f"mpsbasic_2d:{l0}"])
 x, kind, p, lo, hi = case.make()

@@ -8,9 +8,9 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spl
 
 from taichi_mps import backend
-from taichi_mps.bench import CASES
+from taichi_mps.app.bench import CASES
 backend.init(arch="cpu", precision="f64")
-from taichi_mps.simulation import Simulation
+from taichi_mps.solver.simulation import Simulation
 l0=float(sys.argv[1]); nsteps=int(sys.argv[2])
 c=[c for c in CASES if c.name=="mpsbasic_2d" and abs(c.l0-l0)<1e-12][0]
 x,kind,p,lo,hi=c.make()

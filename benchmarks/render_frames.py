@@ -12,11 +12,11 @@ import time
 import numpy as np
 
 import taichi_mps as tm
-from taichi_mps.cli import resolve_scene
-from taichi_mps.config import load_scene
+from taichi_mps.scene.catalog import resolve_scene
+from taichi_mps.scene.schema import load_scene
 from taichi_mps.render import FrameRenderer, tank_boxes
 from taichi_mps.render.ggui import ggui_available
-from taichi_mps.scene import build_particles
+from taichi_mps.scene.build import build_particles
 
 
 def snapshot(scene):

@@ -1,9 +1,14 @@
-"""Shared test geometry: small tanks built with the public builder."""
+"""Shared test support: small tanks built with the public builder, the CLI in a subprocess."""
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 
-from taichi_mps import builder
-from taichi_mps.params import SolverParams
-from taichi_mps.simulation import Simulation
+from taichi_mps.scene import geometry as builder
+from taichi_mps.solver.params import SolverParams
+from taichi_mps.solver.simulation import Simulation
 from taichi_mps.state import WALL
 
 
@@ -37,3 +42,14 @@ def bottom_probe(x, kind, l0, width, dim):
 def make_sim(case):
     x, kind, p, lo, hi = case
     return Simulation(x, kind, p, lo, hi)
+
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def cli(*args, cwd=None, timeout=600, env_extra=None):
+    """``python -m taichi_mps ARGS`` in a subprocess, with this checkout first on the path."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env.update(env_extra or {})
+    return subprocess.run([sys.executable, "-m", "taichi_mps", *args], capture_output=True, text=True,
+                          cwd=cwd, env=env, timeout=timeout)

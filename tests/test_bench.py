@@ -7,8 +7,8 @@ import json
 
 import numpy as np
 
-from taichi_mps import bench
-from taichi_mps.simulation import Simulation
+from taichi_mps.app import bench
+from taichi_mps.solver.simulation import Simulation
 
 
 def test_bench_tiny_case_writes_json(tmp_path, f64, capsys):

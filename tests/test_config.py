@@ -1,17 +1,13 @@
 """Scene validation: every shipped scene loads; every class of bad input names its key."""
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
+from helpers import cli
 
-from taichi_mps.cli import scenes_dir
-from taichi_mps.config import SceneError, load_scene
-from taichi_mps.scene import build_particles
+from taichi_mps.scene.catalog import scenes_dir
+from taichi_mps.scene.schema import SceneError, load_scene
+from taichi_mps.scene.build import build_particles
 
 SCENES = sorted(scenes_dir().glob("*.toml"))
-ROOT = Path(__file__).resolve().parent.parent
 
 
 def test_there_are_shipped_scenes():
@@ -110,13 +106,6 @@ def test_overrides_are_validated_like_the_file(tmp_path):
         load_scene(path, ["numerics.source"])
 
 
-def cli(*args, cwd=None, timeout=600, env_extra=None):
-    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    env.update(env_extra or {})
-    return subprocess.run([sys.executable, "-m", "taichi_mps", *args], capture_output=True, text=True,
-                          cwd=cwd, env=env, timeout=timeout)
-
-
 @pytest.mark.parametrize("extra, message", BAD[:3] + BAD[-4:-2], ids=lambda v: str(v)[:30])
 def test_cli_exits_2_with_message_and_no_traceback(tmp_path, extra, message):
     path = scene_file(tmp_path, BASE + "\n" + extra + "\n")
@@ -136,3 +125,16 @@ def test_cli_bad_arguments_exit_2(tmp_path, args, message):
     out = cli(*args, "--out", str(tmp_path / "o"))
     assert out.returncode == 2, out.stderr
     assert message in out.stderr and "Traceback" not in out.stderr
+
+
+def test_solver_combination_is_a_scene_error(tmp_path):
+    """ssor/twolevel without stored pair weights: rejected with the scene checks (it used
+    to pass them and die in the solver with a traceback and exit 1)."""
+    path = scene_file(tmp_path, BASE + '\n[numerics]\npreconditioner = "ssor"\npair_weights = false\n')
+    with pytest.raises(SceneError, match=r"x.toml: numerics.preconditioner = \"ssor\" needs numerics.pair_weights"):
+        load_scene(path)
+    r = cli("hydrostatic_2d", "--set", "numerics.preconditioner=twolevel", "--set", "numerics.pair_weights=false",
+            "--no-render", "--out", str(tmp_path / "o"))
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert "numerics.preconditioner" in r.stderr and "pair_weights" in r.stderr
+    assert not (tmp_path / "o").exists()

@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 import taichi as ti
 
-from taichi_mps import builder
-from taichi_mps.grid import NeighbourGrid
-from taichi_mps.params import SolverParams
+from taichi_mps.scene import geometry as builder
+from taichi_mps.search.grid import NeighbourGrid
+from taichi_mps.solver.params import SolverParams
 from taichi_mps.state import DUMMY, FLUID, M_ALL, M_FLUID, REMOVED, WALL, ParticleState
 
 K = 160  # room for every neighbour in these tests
@@ -136,7 +136,7 @@ def random_cloud(seed, n, dim, lo, hi, cell):
 
 @pytest.mark.parametrize("dim", [2, 3])
 def test_neighbour_list_matches_brute_force(dim, f64):
-    from taichi_mps.nlist import NeighbourList
+    from taichi_mps.search.nlist import NeighbourList
 
     n = 700
     re = 0.15 if dim == 2 else 0.2
@@ -161,7 +161,7 @@ def test_neighbour_list_matches_brute_force(dim, f64):
 
 @pytest.mark.parametrize("dim", [2, 3])
 def test_verlet_list_stays_exact_while_moves_are_under_half_the_skin(dim, f64):
-    from taichi_mps.nlist import NeighbourList
+    from taichi_mps.search.nlist import NeighbourList
 
     n = 600
     re, skin = 0.12, 0.04

@@ -109,7 +109,7 @@ def test_laplacian_of_quadratic_interior(dim, precision):
 
 
 def test_number_density_on_lattice_equals_n0(f64):
-    from taichi_mps.weights import lattice_constants
+    from taichi_mps.mps.weights import lattice_constants
 
     x = lattice(3, 9, 0.2)
     nd = tm.ops.number_density(x, 0.2, re_ratio=2.1)

@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 
-from taichi_mps import builder
-from taichi_mps.params import SolverParams
-from taichi_mps.simulation import Simulation
+from taichi_mps.scene import geometry as builder
+from taichi_mps.solver.params import SolverParams
+from taichi_mps.solver.simulation import Simulation
 from taichi_mps.state import FLUID, WALL
-from taichi_mps.weights import lattice_constants
+from taichi_mps.mps.weights import lattice_constants
 
 from helpers import tank_2d, tank_3d
 

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from taichi_mps.config import Probe as ProbeCfg
-from taichi_mps.probes import Probe
+from taichi_mps.scene.schema import Probe as ProbeCfg
+from taichi_mps.scene.probes import Probe
 from taichi_mps.state import FLUID, WALL
 
 
@@ -23,12 +23,34 @@ def test_water_level_contiguous_ignores_spray(level, expected):
     l0 = 0.01
     snap = _column_with_droplet(l0)
     cfg = ProbeCfg(name="H", kind="water_level", x=[0.0], level=level)
-    probe = Probe(cfg, l0, 2, 1000.0, snap["x"], snap["kind"])
+    probe = Probe(cfg, l0, 2, 1000.0, snap["x"], snap["kind"], re_nd=2.1, beta=0.97)
     assert probe(snap) == pytest.approx(expected * l0, rel=1e-12)
 
 
 def test_water_level_dry_gauge_reads_zero():
     l0 = 0.01
     snap = _column_with_droplet(l0)
-    probe = Probe(ProbeCfg(name="H", kind="water_level", x=[1.0]), l0, 2, 1000.0, snap["x"], snap["kind"])
+    probe = Probe(ProbeCfg(name="H", kind="water_level", x=[1.0]), l0, 2, 1000.0, snap["x"], snap["kind"], re_nd=2.1, beta=0.97)
     assert probe(snap) == 0.0
+
+
+@pytest.mark.parametrize("re_nd, expected", [(2.1, 1000.0), (3.1, None)])
+def test_kernel_pressure_probe_radius_is_re_nd(re_nd, expected):
+    """The kernel pressure probe averages within re_nd l0, the scene's radius (it was a
+    fixed 2.1 l0): a particle at 2.5 l0 counts only with the larger radius."""
+    l0 = 0.01
+    pts = np.array([[l0, 0.0], [2.5 * l0, 0.0]])
+    kind = np.array([FLUID, FLUID], np.int32)
+    snap = {"x": pts, "kind": kind, "v": np.zeros_like(pts), "p": np.array([1000.0, 4000.0]), "n": np.zeros(2)}
+    cfg = ProbeCfg(name="p", kind="pressure", position=[0.0, 0.0], method="kernel")
+    got = Probe(cfg, l0, 2, 1000.0, pts, kind, re_nd=re_nd, beta=0.97)(snap)
+    if expected is None:
+        w1, w2 = 3.1 / 1 - 1, 3.1 / 2.5 - 1
+        expected = (w1 * 1000 + w2 * 4000) / (w1 + w2)
+    assert got == pytest.approx(expected, rel=1e-12)
+
+
+def test_every_probe_kind_has_one_registered_measure():
+    from taichi_mps.scene import probes
+
+    assert set(probes.PROBE_KINDS) == set(probes._KINDS) and len(probes.PROBE_KINDS) == 9

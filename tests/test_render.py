@@ -11,7 +11,7 @@ from taichi_mps.render import make_drawer
 from taichi_mps.render.ggui import ggui_available
 from taichi_mps.render.view import Camera3D, View2D
 
-from test_config import cli
+from helpers import cli
 
 W, H = 640, 360
 

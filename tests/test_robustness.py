@@ -11,7 +11,7 @@ import pytest
 
 from taichi_mps.io import checkpoint, probes_csv
 
-from test_config import ROOT, cli
+from helpers import ROOT, cli
 
 TINY = """
 name = "tiny"
@@ -109,9 +109,9 @@ def test_splash_out_of_the_domain_is_counted_then_stops(tmp_path):
 
 
 def test_particle_driven_into_a_wall_is_removed_as_leaked(f64):
-    from taichi_mps.config import load_scene
-    from taichi_mps.scene import build_particles, solid_regions, solver_params
-    from taichi_mps.simulation import Simulation
+    from taichi_mps.scene.schema import load_scene
+    from taichi_mps.scene.build import build_particles, solid_regions, solver_params
+    from taichi_mps.solver.simulation import Simulation
     from taichi_mps.state import FLUID, REMOVED
 
     import pathlib, tempfile
@@ -151,9 +151,9 @@ def test_same_scene_gives_identical_probes(tmp_path):
 
 
 def test_particle_count_is_exact(tmp_path):
-    from taichi_mps.cli import scenes_dir
-    from taichi_mps.config import load_scene
-    from taichi_mps.scene import build_particles, count_particles
+    from taichi_mps.scene.catalog import scenes_dir
+    from taichi_mps.scene.schema import load_scene
+    from taichi_mps.scene.build import build_particles, count_particles
 
     for path in sorted(scenes_dir().glob("*.toml")) + [tiny(tmp_path)]:
         scene = load_scene(path)
@@ -185,8 +185,8 @@ def rss_kib():
 
 
 def test_memory_stays_flat_over_a_long_run(tmp_path, f64):
-    from taichi_mps.config import load_scene
-    from taichi_mps.runner import Runner
+    from taichi_mps.scene.schema import load_scene
+    from taichi_mps.app.runner import Runner
 
     scene = load_scene(tiny(tmp_path), ["run.output_interval=0.002", "run.end_time=4.0",
                                         "particles.l0=0.1", "fluid.0.hi=[0.3,0.3]", "wall.0.hi=[0.3,0.4]"])
@@ -215,7 +215,7 @@ def test_many_simulations_do_not_leak(f64):
     import gc
 
     from helpers import tank_2d
-    from taichi_mps.simulation import Simulation
+    from taichi_mps.solver.simulation import Simulation
 
     x, kind, p, lo, hi = tank_2d(l0=0.05)
     sim = Simulation(x, kind, p, lo, hi, capacity=300_000)
@@ -302,7 +302,7 @@ def test_fuzzed_scenes_exit_2_or_run(tmp_path, f64):
     from hypothesis import HealthCheck, given, settings
     from hypothesis import strategies as st
 
-    from taichi_mps.cli import main
+    from taichi_mps.app.cli import main
 
     counter = {"n": 0, "ran": 0, "rejected": 0}
 

@@ -5,13 +5,13 @@ import os
 import numpy as np
 import pytest
 
-from taichi_mps.cli import resolve_scene
-from taichi_mps.config import load_scene
+from taichi_mps.scene.catalog import resolve_scene
+from taichi_mps.scene.schema import load_scene
 from taichi_mps.io import probes_csv
 from taichi_mps.io.vtk import read_pvd, read_vtp
-from taichi_mps.runner import Runner, RunError
+from taichi_mps.app.runner import Runner, RunError
 
-from test_config import cli
+from helpers import cli
 
 SUMMARY_KEYS = {"scene", "status", "arch", "precision", "taichi_version", "particles", "steps",
                 "simulated_time", "wall_time_s", "particle_steps_per_s", "cg_iterations",
@@ -79,7 +79,7 @@ def test_resume_continues_the_same_trajectory(tmp_path, f64):
     l0 = 0.0146
     assert np.abs(got["x"] - ref["x"]).max() <= 1e-8 * l0
     assert np.array_equal(got["kind"], ref["kind"])
-    from taichi_mps.scene import build_particles
+    from taichi_mps.scene.build import build_particles
 
     start = build_particles(small_dam_break())[0]
     assert np.abs(ref["x"][: len(start)] - start).max() > 5 * l0  # the column really collapsed

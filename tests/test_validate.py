@@ -4,6 +4,7 @@ import os
 import numpy as np
 import pytest
 
+from taichi_mps.app.runner import run_quiet
 from taichi_mps.validate import gradient, hydrostatic
 
 
@@ -38,7 +39,7 @@ def test_corrected_gradient_converges_and_standard_does_not(f64):
 ])
 def test_default_method_is_hydrostatic(tmp_path, f64, label, scene, over, depth, until):
     sc, cols, summ = hydrostatic.run_case(scene, over + [f"run.end_time={until}"] + hydrostatic.CASES["case 4"],
-                                          str(tmp_path))
+                                          str(tmp_path), run_quiet)
     st = hydrostatic.statistics(sc, cols, depth)
     assert summ["status"] == "completed"
     assert abs(st["mean"] - 1) < 0.03 and st["std"] < 0.03, (st["mean"], st["std"])
@@ -47,7 +48,7 @@ def test_default_method_is_hydrostatic(tmp_path, f64, label, scene, over, depth,
 
 @pytest.mark.slow
 def test_full_hydrostatic_report(tmp_path, f64):
-    rep, res = hydrostatic.run(str(tmp_path), quick=False, plots=False)
+    rep, res = hydrostatic.run(str(tmp_path), run_quiet, quick=False, plots=False)
     st = res[("3D", "case 4")]
     assert abs(st["mean"] - 1) < 0.02 and st["std"] < 0.03 and abs(st["median_err_l0"]) < 0.5
 
@@ -72,7 +73,7 @@ def test_lobovsky_targets_shipped_method(tmp_path, f64):
     levels within 0.1 RMS of h/H before the reflection returns, sensor-1 impact within 5%."""
     from taichi_mps.validate import lobovsky
 
-    rep, res = lobovsky.run(str(tmp_path), quick=True, plots=False, cases=["case 1c"])
+    rep, res = lobovsky.run(str(tmp_path), run_quiet, quick=True, plots=False, cases=["case 1c"])
     (m,) = res.values()
     assert m["status"] == "completed"
     assert max(m["rms"].values()) < 0.1, m["rms"]
@@ -83,6 +84,6 @@ def test_lobovsky_targets_shipped_method(tmp_path, f64):
 def test_full_lobovsky_report(tmp_path, f64):
     from taichi_mps.validate import lobovsky
 
-    rep, res = lobovsky.run(str(tmp_path), quick=False, plots=False)
+    rep, res = lobovsky.run(str(tmp_path), run_quiet, quick=False, plots=False)
     for (l0, case), m in res.items():
         assert max(m["rms"].values()) < 0.1 and abs(m["impact_error"]) < 0.05, (l0, case, m["rms"], m["impact"])

@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from taichi_mps.weights import lattice_constants
+from taichi_mps.mps.weights import lattice_constants
 
 
 def brute(dim, l0, re):

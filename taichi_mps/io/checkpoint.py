@@ -13,21 +13,33 @@ from .atomic import write_bytes
 FORMAT = 1
 
 
-def save(path, snap: dict, time: float, steps: int, extra: dict):
+# the particle arrays; every other entry of a state dict is a scalar stored as extra_<key>
+ARRAYS = ("x", "v", "p", "kind")
+
+
+def save(path, state: dict, extra: dict):
+    """Write ``state`` (a simulation's ``state_dict()``: arrays x, v, p, kind, the time, the
+    step and counters) and ``extra`` (the run's own counters) to ``path``."""
     buf = io.BytesIO()
-    np.savez_compressed(buf, format=FORMAT, x=snap["x"], v=snap["v"], p=snap["p"], kind=snap["kind"],
-                        time=np.float64(time), steps=np.int64(steps),
-                        **{f"extra_{k}": np.asarray(v) for k, v in extra.items()})
+    scalars = {k: v for k, v in state.items() if k not in ARRAYS + ("time", "steps")}
+    scalars.update(extra)
+    np.savez_compressed(buf, format=FORMAT, **{k: state[k] for k in ARRAYS},
+                        time=np.float64(state["time"]), steps=np.int64(state["steps"]),
+                        **{f"extra_{k}": np.asarray(v) for k, v in scalars.items()})
     write_bytes(path, buf.getvalue())
 
 
 def load(path) -> dict:
+    """The stored entries: the arrays, ``time`` (float), ``steps`` (int) and every scalar
+    under its own name (``removed``, ``cg_total``, ...)."""
     with np.load(path) as z:
         if int(z["format"]) != FORMAT:
             raise ValueError(f"{path}: checkpoint format {int(z['format'])}, expected {FORMAT}")
         out = {k: z[k] for k in z.files}
     out["time"] = float(out["time"])
     out["steps"] = int(out["steps"])
+    for k in [k for k in out if k.startswith("extra_")]:
+        out[k[len("extra_"):]] = out.pop(k).item()
     return out
 
 

@@ -4,15 +4,12 @@
   (``frames/frame_00000.png``) and, at the end, ``video.mp4`` (H.264, yuv420p) or a GIF.
 * Two drawers: :class:`~.ggui.GGUIRenderer` (Taichi GGUI, needs Vulkan) and
   :class:`~.raster.RasterRenderer` (Taichi splatting kernels, runs anywhere).
-* ``python -m taichi_mps render RUN_DIR`` re-renders a run from its snapshots;
-  ``python -m taichi_mps plot RUN_DIR`` plots its probes.
+* ``python -m taichi_mps render RUN_DIR`` (:mod:`taichi_mps.app.render_cmd`) re-renders a
+  run from its snapshots; ``python -m taichi_mps plot RUN_DIR`` plots its probes.
 
 Rendering reads snapshots (numpy dicts) only, never the solver.
 """
-import argparse
-import json
 import os
-import shutil
 import sys
 
 import numpy as np
@@ -23,11 +20,9 @@ from .colors import particle_colors
 from .view import Camera3D, View2D
 from . import video as _video
 
+from ..errors import RenderError
+
 RENDERERS = ("auto", "ggui", "raster")
-
-
-class RenderError(Exception):
-    """A renderer that cannot be had (e.g. GGUI forced without Vulkan); exit status 2."""
 
 
 def make_drawer(which, width, height, capacity, dim, warn=sys.stderr):
@@ -132,95 +127,3 @@ def make_renderer(scene, out_dir, which, capacity):
 
 def tank_boxes(scene):
     return [(w.lo, w.hi) for w in scene.wall if w.type == "tank"]
-
-
-# ---- subcommands ------------------------------------------------------------------------------
-def _camera_arg(text):
-    try:
-        v = [float(s) for s in text.split(",")]
-    except ValueError:
-        raise argparse.ArgumentTypeError("expected px,py,pz,lx,ly,lz[,fov]")
-    if len(v) not in (6, 7):
-        raise argparse.ArgumentTypeError("expected px,py,pz,lx,ly,lz[,fov]")
-    return Camera3D(np.array(v[:3]), np.array(v[3:6]), np.array([0.0, 0.0, 1.0]), v[6] if len(v) == 7 else 40.0)
-
-
-def _range_arg(text):
-    try:
-        lo, hi = (float(s) for s in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError("expected MIN,MAX")
-    if not lo < hi:
-        raise argparse.ArgumentTypeError("expected MIN < MAX")
-    return [lo, hi]
-
-
-def snapshots(run_dir):
-    from ..io.vtk import read_pvd, read_vtp
-
-    pvd = os.path.join(run_dir, "particles", "particles.pvd")
-    if not os.path.isfile(pvd):
-        raise RenderError(f"{run_dir}: no particles/particles.pvd (run with run.snapshot_interval > 0)")
-    for t, path in read_pvd(pvd):
-        d = read_vtp(path)
-        yield t, d
-
-
-def _snap_from_vtp(d, dim):
-    return {"x": d["Points"][:, :dim].astype(np.float64), "v": d["velocity"][:, :dim].astype(np.float64),
-            "p": d["pressure"].astype(np.float64), "n": d["number_density"].astype(np.float64),
-            "kind": d["kind"].astype(np.int32)}
-
-
-def cmd_render(argv):
-    from ..cli import _Parser, _backend_args
-    from ..config import scene_from_dict
-    from .. import backend
-
-    p = _Parser(prog="python -m taichi_mps render", description="Re-render a run from its snapshots.")
-    p.add_argument("run_dir")
-    p.add_argument("--color-by", choices=("pressure", "speed", "number_density", "kind"))
-    p.add_argument("--range", type=_range_arg, metavar="MIN,MAX")
-    p.add_argument("--camera", type=_camera_arg, metavar="PX,PY,PZ,LX,LY,LZ[,FOV]")
-    p.add_argument("--renderer", choices=RENDERERS, default="auto")
-    p.add_argument("--video", choices=("mp4", "gif", "none"), default=None)
-    _backend_args(p)
-    a = p.parse_args(argv)
-    summ = os.path.join(a.run_dir, "summary.json")
-    if not os.path.isfile(summ):
-        raise RenderError(f"{a.run_dir}: no summary.json (not a run folder)")
-    with open(summ) as fh:
-        scene = scene_from_dict(json.load(fh)["config"], summ)
-    snaps = list(snapshots(a.run_dir))
-    if not snaps:
-        raise RenderError(f"{a.run_dir}: the snapshot series is empty")
-    backend.init(arch=a.arch, precision=a.precision)
-    shutil.rmtree(os.path.join(a.run_dir, "frames"), ignore_errors=True)
-    fr = FrameRenderer(scene.render, scene.particles.dim, scene.particles.l0, a.run_dir,
-                       max(len(d["kind"]) for _, d in snaps), which=a.renderer, title=scene.name,
-                       color_by=a.color_by, vrange=a.range, camera=a.camera,
-                       video=a.video or scene.render.video, cutaway=tank_boxes(scene))
-    for k, (t, d) in enumerate(snaps):
-        fr.frame(_snap_from_vtp(d, scene.particles.dim), t, k)
-    out = fr.finish()
-    print(f"{len(snaps)} frames ({fr.name}) in {fr.frames_dir}" + (f", video {out}" if out else ""), file=sys.stderr)
-    return 0
-
-
-def cmd_plot(argv):
-    from ..cli import _Parser
-    from .plots import PlotsUnavailable, plot_run
-
-    p = _Parser(prog="python -m taichi_mps plot", description="Plot a run's probes.")
-    p.add_argument("run_dir")
-    a = p.parse_args(argv)
-    try:
-        files = plot_run(a.run_dir)
-    except (PlotsUnavailable, FileNotFoundError) as exc:
-        raise RenderError(str(exc)) from None
-    print(f"{len(files)} plots in {os.path.join(a.run_dir, 'plots')}", file=sys.stderr)
-    return 0
-
-
-def main(cmd, argv):
-    return {"render": cmd_render, "plot": cmd_plot}[cmd](argv)

@@ -10,7 +10,7 @@ nonlinear-field error as l0 is halved three times on the same block.
 """
 import numpy as np
 
-from .. import ops
+from ..solver import ops
 from .report import Report
 
 RHO_G = 1000.0 * 9.8

@@ -18,8 +18,8 @@ import os
 
 import numpy as np
 
-from ..cli import resolve_scene
-from ..config import Probe, load_scene
+from ..scene.catalog import resolve_scene
+from ..scene.schema import Probe, load_scene
 from .report import Report
 from .runs import run_scene
 
@@ -45,14 +45,14 @@ def setups(quick):
             ("3D", "hydrostatic_3d", [], 15.0)]
 
 
-def run_case(scene_name, overrides, out_dir, reuse=False):
+def run_case(scene_name, overrides, out_dir, execute, reuse=False):
     """Run one case into ``out_dir``; with ``reuse``, a finished run already there with the
     same configuration (as recorded in its summary.json) is read instead of run again."""
     scene = load_scene(resolve_scene(scene_name), overrides + ["run.output_interval=0.02"])
     scene.probe += [Probe(name="density_error", kind="density_error"),
                     Probe(name="density_mean", kind="density_mean")]
     scene.render.frame_interval = 0.0
-    cols, summ = run_scene(scene, out_dir, reuse=reuse)
+    cols, summ = run_scene(scene, out_dir, execute, reuse=reuse)
     return scene, cols, summ
 
 
@@ -77,7 +77,8 @@ def statistics(scene, cols, depth):
     }
 
 
-def run(out_dir, quick=False, plots=True, only=None, reuse=False):
+def run(out_dir, execute, quick=False, plots=True, only=None, reuse=False):
+    """``execute(scene, run_dir) -> summary`` runs one case (see :mod:`taichi_mps.validate`)."""
     rep = Report(out_dir, "Hydrostatic tanks (Iribe & Nakaza §4(2), Figs. 6-7)")
     rep.text("Cases: " + "; ".join(f"**{k}**: " + ", ".join(v) for k, v in CASES.items()) + ".")
     results = {}
@@ -87,7 +88,7 @@ def run(out_dir, quick=False, plots=True, only=None, reuse=False):
         rows = []
         for case, sets in CASES.items():
             d = os.path.join(out_dir, f"{label}_{case.replace(' ', '')}")
-            scene, cols, summ = run_case(name, over + sets, d, reuse=reuse)
+            scene, cols, summ = run_case(name, over + sets, d, execute, reuse=reuse)
             st = statistics(scene, cols, depth)
             st["status"] = summ["status"]
             results[(label, case)] = st

@@ -11,8 +11,8 @@ import os
 
 import numpy as np
 
-from ..cli import resolve_scene
-from ..config import load_scene
+from ..scene.catalog import resolve_scene
+from ..scene.schema import load_scene
 from .report import Report
 from .runs import run_scene
 
@@ -89,8 +89,9 @@ def metrics(cols, levels, exp_imp):
             "peak": float(p1.max())}
 
 
-def run(out_dir, quick=False, plots=True, cases=None, reuse=False):
-    """``cases``: labels ("case 1", "case 1c", "case 4") to run, default all; ``reuse``:
+def run(out_dir, execute, quick=False, plots=True, cases=None, reuse=False):
+    """``execute(scene, run_dir) -> summary`` runs one case (see :mod:`taichi_mps.validate`);
+    ``cases``: labels ("case 1", "case 1c", "case 4") to run, default all; ``reuse``:
     read finished runs with the same configuration instead of rerunning them."""
     rep = Report(out_dir, "Lobovsky et al. (2014) dam break, H = 0.3 m")
     levels_file, press_file = reference_files()
@@ -114,7 +115,7 @@ def run(out_dir, quick=False, plots=True, cases=None, reuse=False):
                                 f"health.min_dt_ratio={MIN_DT_RATIO}"] + sets)
             scene.render.frame_interval = 0.0
             # health left out: this harness sets its own dt-collapse limit (runs.finished)
-            cols, summ = run_scene(scene, d, reuse=reuse, ignore=("source_path", "health"))
+            cols, summ = run_scene(scene, d, execute, reuse=reuse, ignore=("source_path", "health"))
             m = metrics(cols, levels, exp_imp)
             m["status"] = summ["status"]
             m["end"] = float(cols["t"][-1])

@@ -4,17 +4,17 @@ import json
 import os
 
 from ..io import probes_csv
-from ..runner import Runner
 
 
-def run_scene(scene, out_dir, reuse=False, ignore=("source_path",)):
-    """Run ``scene`` into ``out_dir``; returns (probes.csv columns, summary).
+def run_scene(scene, out_dir, execute, reuse=False, ignore=("source_path",)):
+    """Run ``scene`` into ``out_dir`` with ``execute(scene, out_dir) -> summary``; returns
+    (probes.csv columns, summary).
 
     With ``reuse``, a finished run already there with the same configuration (as recorded
     in its summary.json, the top-level keys in ``ignore`` left out) is read instead."""
     summ = finished(scene, out_dir, ignore) if reuse else None
     if summ is None:
-        summ = Runner(scene, out_dir, quiet=True, overwrite=True).execute()
+        summ = execute(scene, out_dir)
     return probes_csv.read(os.path.join(out_dir, "probes.csv")), summ
 
 

@@ -16,15 +16,32 @@ flat in N (BENCHMARKS.md).
 
 Everything runs serially (the factorisation is sequential by nature): a preconditioner
 for the CPU backend.  The band takes ``n_coarse * (bandwidth + 1)`` entries; the owner
-reads that from :meth:`CoarseCorrection.prepare` and grows the storage when it is short.
+reads the need from :meth:`TwoLevel.prepare` (raised as :class:`CoarseStorageShort`) and
+grows the storage when it is short.
+
+As a preconditioner of :class:`~taichi_mps.linalg.pcg.PCG`: ``prepare`` numbers the
+aggregates before a solve, ``setup`` assembles and factorises ``E`` in the solve's first
+launch, ``apply`` adds ``Z E^-1 Z^T r`` to the Jacobi ``z``.
 """
 import taichi as ti
 
-from . import backend
+from .. import backend
+
+
+class CoarseStorageShort(RuntimeError):
+    """The two-level preconditioner's band storage is too small for this system."""
+
+    def __init__(self, need: int):
+        super().__init__(f"coarse band needs {need} entries")
+        self.need = int(need)
 
 
 @ti.data_oriented
-class CoarseCorrection(backend.FieldOwner):
+class TwoLevel(backend.FieldOwner):
+    name = "twolevel"
+    refines = True
+    needs_entries = True
+
     def __init__(self, grid, capacity: int, band_entries: int):
         self.grid = grid
         self.dim = grid.dim
@@ -46,8 +63,15 @@ class CoarseCorrection(backend.FieldOwner):
         self._close_fields()
 
     # ---- the aggregates ------------------------------------------------------------------
+    def prepare(self, op):
+        """Number the aggregates for this system; raises :class:`CoarseStorageShort`
+        (before anything else is touched) when the band storage is too small."""
+        need = int(self._number_cells(op))
+        if need > self.band_entries:
+            raise CoarseStorageShort(need)
+
     @ti.kernel
-    def prepare(self, op: ti.template()) -> ti.i32:
+    def _number_cells(self, op: ti.template()) -> ti.i32:
         """Number the cells holding an unknown and find the bandwidth of ``E``; returns
         the band entries needed.
 
@@ -87,7 +111,7 @@ class CoarseCorrection(backend.FieldOwner):
                 cc = ti.Vector.zero(ti.i32, self.dim)
                 for k in ti.static(range(self.dim)):
                     cc[k] = lo[k] + (t // stride[k]) % ext[k]
-                c = self.grid._flat(cc)
+                c = self.grid.flat(cc)
                 if self.cmap[c] == 0:
                     self.cmap[c] = n
                     self.ccell[n] = c
@@ -99,7 +123,7 @@ class CoarseCorrection(backend.FieldOwner):
                 for off in ti.grouped(ti.ndrange(*(((-1, 2),) * self.dim))):
                     cc = c0 + off
                     if self.grid.in_box(cc):
-                        m = self.cmap[self.grid._flat(cc)]
+                        m = self.cmap[self.grid.flat(cc)]
                         if m >= 0:
                             lowest = ti.min(lowest, m)
                 bw = ti.max(bw, row - lowest)
@@ -135,7 +159,7 @@ class CoarseCorrection(backend.FieldOwner):
 
     # ---- E = Z^T A Z and its Cholesky factor ---------------------------------------------
     @ti.func
-    def factor(self, op: ti.template()):
+    def setup(self, op: ti.template()):
         """Assemble ``E_IJ = sum_{i in I, j in J} A_ij`` (lower band) from the operator's
         diagonal and stored pair weights, then factorise ``E = L L^T`` in place (banded
         Cholesky, left-looking; Golub & Van Loan, Matrix Computations, 4th ed., §4.3.5)."""
@@ -153,9 +177,9 @@ class CoarseCorrection(backend.FieldOwner):
                         self.band[self._base(row, bw) + row] += op.diag[i]
                         k0, k1 = op.pair_entries(i)
                         for k in range(k0, k1):
-                            col = self.cmap[self.grid.cell_of[op.nb.nbr[k]]]
+                            col = self.cmap[self.grid.cell_of[op.entry_col(k)]]
                             if col <= row:
-                                self.band[self._base(row, bw) + col] -= op.lap_coef * op.w_pair[k]
+                                self.band[self._base(row, bw) + col] -= op.entry_coupling(k)
             ok = 1
             for row in range(n):
                 base_r = self._base(row, bw)
@@ -178,7 +202,8 @@ class CoarseCorrection(backend.FieldOwner):
 
     # ---- z += Z E^-1 Z^T r ---------------------------------------------------------------
     @ti.func
-    def add_correction(self, op: ti.template(), r: ti.template(), z: ti.template()):
+    def apply(self, op: ti.template(), r: ti.template(), z: ti.template()):
+        """z += Z E^-1 Z^T r (added to the Jacobi z the PCG computed)."""
         ti.loop_config(serialize=True)
         for _ in range(1):
             if self.ok[None]:

@@ -20,9 +20,13 @@ from dataclasses import dataclass
 import numpy as np
 import taichi as ti
 
-from . import backend, builder
-from .params import SolverParams
-from .simulation import Simulation
+from .. import backend
+from ..errors import UsageError
+from ..scene import geometry as builder
+from ..solver.params import SolverParams
+from ..solver.settings import PRECONDITIONERS
+from ..solver.simulation import Simulation
+from .args import Parser, backend_args
 
 PHASES = ("grid", "explicit", "density_surface", "ppe_source", "cg", "pressure_gradient", "output")
 
@@ -48,9 +52,9 @@ def mpsbasic(l0, dt):
 
 def scene_case(name, l0):
     def make():
-        from .cli import resolve_scene
-        from .config import load_scene
-        from .scene import build_particles, solver_params
+        from ..scene.build import build_particles, solver_params
+        from ..scene.catalog import resolve_scene
+        from ..scene.schema import load_scene
 
         scene = load_scene(resolve_scene(name), [f"particles.l0={l0}"])
         x, kind, v = build_particles(scene)
@@ -159,16 +163,14 @@ def machine() -> dict:
 
 
 def main(argv):
-    from .cli import _Parser, _backend_args
-
-    p = _Parser(prog="python -m taichi_mps bench", description="Benchmark table.")
-    _backend_args(p)
+    p = Parser(prog="python -m taichi_mps bench", description="Benchmark table.")
+    backend_args(p)
     p.add_argument("--case", action="append", default=None, metavar="NAME[:L0]",
                    help="case name, optionally with l0 (repeatable; default: the 2D cases)")
     p.add_argument("--steps", type=int, default=100)
     p.add_argument("--warmup", type=int, default=10)
     p.add_argument("--json", metavar="FILE")
-    p.add_argument("--preconditioner", choices=("auto", "jacobi", "ssor", "twolevel"), default=None,
+    p.add_argument("--preconditioner", choices=PRECONDITIONERS, default=None,
                    help="CG preconditioner (default: each case's, i.e. auto)")
     p.add_argument("--skin", type=float, default=None, metavar="L0",
                    help="Verlet skin of the neighbour list in l0 (default: each case's, 0.3; 0: rebuilt every step)")
@@ -191,7 +193,7 @@ def main(argv):
               f"{r['cg_iterations_max']:5d} {r['ms_per_cg_iteration']:6.3f} {r['preconditioner']:>8s} {r['list_builds_per_step']:5.2f}  {share}  "
               f"{r['field_bytes_per_particle']:6.0f}", flush=True)
     if a.json:
-        from .io.atomic import write_json
+        from ..io.atomic import write_json
 
         write_json(a.json, {"machine": machine(), "cases": results})
     return 0
@@ -208,8 +210,6 @@ def select(specs):
             hits = [Case(name, float(l0), mpsbasic(float(l0), 1e-3 * float(l0) / 0.025)
                          if name == "mpsbasic_2d" else scene_case(name, float(l0)))]
         if not hits:
-            from .cli import UsageError
-
             raise UsageError(f"--case {s}: expected one of {', '.join(sorted({c.name for c in CASES}))}[:L0]")
         out += hits
     return out

@@ -17,10 +17,10 @@ from typing import Optional
 import numpy as np
 import taichi as ti
 
-from . import backend
+from .. import backend
 from .scan import BLOCK as _SCAN_BLOCK
 from .scan import exclusive_scan
-from .state import REMOVED, ParticleState
+from ..state import REMOVED, ParticleState
 
 
 @ti.data_oriented
@@ -87,7 +87,7 @@ class NeighbourGrid(backend.FieldOwner):
 
     # ---- building -----------------------------------------------------------------------
     @ti.func
-    def _flat(self, c):
+    def flat(self, c):
         idx = c[self.dim - 1]
         for k in ti.static(range(self.dim - 2, -1, -1)):
             idx = idx * self.ncell[None][k] + c[k]
@@ -95,7 +95,7 @@ class NeighbourGrid(backend.FieldOwner):
 
     @ti.func
     def unflat(self, c):
-        """Integer cell coordinates of flat cell index ``c`` (the inverse of ``_flat``)."""
+        """Integer cell coordinates of flat cell index ``c`` (the inverse of ``flat``)."""
         cc = ti.Vector.zero(ti.i32, self.dim)
         rest = c
         for k in ti.static(range(self.dim)):
@@ -138,7 +138,7 @@ class NeighbourGrid(backend.FieldOwner):
             if self.state.kind[i] != REMOVED:
                 c, inside = self.cell_coords(self.state.x[i])
                 if inside:
-                    cell = self._flat(c)
+                    cell = self.flat(c)
                     ti.atomic_add(self.cell_count[cell], 1)
                 else:
                     self.state.kind[i] = REMOVED
@@ -184,7 +184,7 @@ class NeighbourGrid(backend.FieldOwner):
             for off in ti.grouped(ti.ndrange(*(((-1, 2),) * self.dim))):
                 cc = c0 + off
                 if self.in_box(cc):
-                    c = self._flat(cc)
+                    c = self.flat(cc)
                     for s in range(self.cell_start[c], self.cell_start[c + 1]):
                         j = self.sorted_ids[s]
                         if j != i and (mask >> self.state.kind[j]) & 1:

@@ -12,8 +12,9 @@ Only FLUID particles move; walls and dummies are fixed (zero velocity, no-slip).
 """
 import taichi as ti
 
-from . import backend, operators
-from .state import FLUID, M_ALL, M_SOLVE, REMOVED
+from .. import backend
+from ..mps import operators
+from ..state import FLUID, M_ALL, M_SOLVE, REMOVED
 
 
 @ti.data_oriented

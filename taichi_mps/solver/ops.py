@@ -14,10 +14,11 @@ import math
 import numpy as np
 import taichi as ti
 
-from . import backend, operators
-from .grid import NeighbourGrid
-from .state import FLUID, ParticleState
-from .weights import lattice_constants
+from .. import backend
+from ..mps import operators
+from ..search.grid import NeighbourGrid
+from ..state import FLUID, ParticleState
+from ..mps.weights import lattice_constants
 
 #: det(C)/(tr C/d)^d below which the corrected gradient falls back to the standard one.
 DEFAULT_GUARD = 1e-3

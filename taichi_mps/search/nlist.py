@@ -18,9 +18,9 @@ returns the number of entries needed and the owner grows the list when it overfl
 """
 import taichi as ti
 
-from . import backend
+from .. import backend
 from .scan import BLOCK, exclusive_scan
-from .state import M_ALL, M_DUMMY, M_SOLVE, REMOVED
+from ..state import M_ALL, M_DUMMY, M_SOLVE, REMOVED
 
 
 @ti.data_oriented

@@ -1,94 +1,34 @@
 """Command line: ``python -m taichi_mps [SCENE] [options]`` runs a scene.
 
-Subcommands: ``run`` (the default), ``render``, ``plot``.  Errors in the scene or the
-arguments print one message and exit with status 2, never a traceback.  Exit status:
-0 completed, 2 bad input, 3 the run diverged, 130 interrupted (Ctrl-C).
+Subcommands: ``run`` (the default), ``render``, ``plot``, ``bench``, ``validate``.  Every
+expected failure is a :class:`~taichi_mps.errors.InputError`, caught here once: one
+message, exit status 2, never a traceback.  Exit status: 0 completed, 2 bad input, 3 the
+run diverged, 130 interrupted (Ctrl-C).
 """
-import argparse
-import math
 import os
 import sys
-from pathlib import Path
 
-DEFAULT_SCENE = "dam_break_2d"
+from ..errors import InputError
+from ..scene.catalog import DEFAULT_SCENE, resolve_scene
+from .args import Parser, backend_args, non_negative, positive
+
 SUBCOMMANDS = ("run", "render", "plot", "bench", "validate")
 
 
-def scenes_dir() -> Path:
-    env = os.environ.get("TAICHI_MPS_SCENES")
-    if env:
-        return Path(env)
-    here = Path(__file__).resolve().parent.parent / "scenes"
-    return here if here.is_dir() else Path.cwd() / "scenes"
-
-
-def shipped_scenes():
-    d = scenes_dir()
-    return sorted(p.stem for p in d.glob("*.toml")) if d.is_dir() else []
-
-
-def resolve_scene(name: str) -> str:
-    """A path to a scene file, or the name of a shipped scene."""
-    if os.path.isfile(name):
-        return name
-    cand = scenes_dir() / (name if name.endswith(".toml") else name + ".toml")
-    if cand.is_file():
-        return str(cand)
-    raise UsageError(f"scene '{name}': no such file and no shipped scene of that name "
-                     f"(shipped: {', '.join(shipped_scenes()) or 'none found'})")
-
-
-class UsageError(Exception):
-    pass
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        self.print_usage(sys.stderr)
-        raise UsageError(message)
-
-
-def _positive(text):
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number")
-    if not (v > 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"{text!r}: expected a positive number")
-    return v
-
-
-def _non_negative(text):
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number")
-    if not (v >= 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"{text!r}: expected a number >= 0")
-    return v
-
-
-def _backend_args(p):
-    from .backend import ARCHS, PRECISIONS
-
-    p.add_argument("--arch", default="cpu", choices=ARCHS, help="Taichi backend (default cpu)")
-    p.add_argument("--precision", default="f64", choices=PRECISIONS, help="floating point (default f64)")
-
-
 def run_parser():
-    p = _Parser(prog="python -m taichi_mps", description="Run an MPS scene.")
+    p = Parser(prog="python -m taichi_mps", description="Run an MPS scene.")
     p.add_argument("scene", nargs="?", default=DEFAULT_SCENE,
                    help=f"scene file or shipped scene name (default {DEFAULT_SCENE})")
-    _backend_args(p)
-    p.add_argument("--end-time", type=_positive, help="simulated seconds (overrides run.end_time)")
+    backend_args(p)
+    p.add_argument("--end-time", type=positive, help="simulated seconds (overrides run.end_time)")
     p.add_argument("--out", help="output folder (default renders/<scene>)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY.PATH=VALUE",
                    help="override a scene key, e.g. --set numerics.source=pnd (repeatable)")
     p.add_argument("--no-render", action="store_true", help="no frames and no video")
     p.add_argument("--renderer", choices=("auto", "ggui", "raster"), default="auto",
                    help="frame renderer (default: GGUI where Vulkan works, else raster)")
-    p.add_argument("--frame-every", type=_non_negative, metavar="DT", help="simulated seconds between frames")
-    p.add_argument("--checkpoint-every", type=_non_negative, metavar="DT",
+    p.add_argument("--frame-every", type=non_negative, metavar="DT", help="simulated seconds between frames")
+    p.add_argument("--checkpoint-every", type=non_negative, metavar="DT",
                    help="simulated seconds between checkpoints")
     p.add_argument("--resume", metavar="DIR_OR_FILE", help="continue from a run folder's latest checkpoint")
     p.add_argument("--overwrite", action="store_true", help="replace an existing run in the output folder")
@@ -98,7 +38,10 @@ def run_parser():
 
 def cmd_run(argv):
     args = run_parser().parse_args(argv)
-    from .config import load_scene
+    from .. import backend
+    from ..render import make_renderer
+    from ..scene.schema import load_scene
+    from .runner import STATUS_EXIT, Runner
 
     path = resolve_scene(args.scene)
     scene = load_scene(path, args.overrides)
@@ -107,16 +50,10 @@ def cmd_run(argv):
     out = args.out or os.path.join("renders", scene.name)
     if args.resume and not args.out and os.path.isdir(args.resume):
         out = args.resume
-    from . import backend
-
     backend.init(arch=args.arch, precision=args.precision)
-    from .runner import STATUS_EXIT, Runner
-
     runner = Runner(scene, out, resume=args.resume, overwrite=args.overwrite,
                     quiet=args.quiet, frame_every=args.frame_every, checkpoint_every=args.checkpoint_every)
     if not args.no_render:
-        from .render import make_renderer
-
         if args.frame_every is not None:
             scene.render.frame_interval = args.frame_every
         runner.renderer = make_renderer(scene, out, args.renderer, runner.sim.state.capacity)
@@ -129,7 +66,7 @@ def cmd_run(argv):
 
 def _auto_plot(out, quiet):
     """Plot the probes when matplotlib (the [plot] extra) is installed; skip otherwise."""
-    from .render.plots import PlotsUnavailable, plot_run
+    from ..render.plots import PlotsUnavailable, plot_run
 
     try:
         plot_run(out)
@@ -155,11 +92,6 @@ def _report(summary, out):
 
 def main(argv=None):
     argv = list(sys.argv[1:] if argv is None else argv)
-    from .config import SceneError
-
-    from .render import RenderError
-    from .runner import RunError
-
     try:
         if argv and argv[0] in SUBCOMMANDS:
             cmd, rest = argv[0], argv[1:]
@@ -172,13 +104,13 @@ def main(argv=None):
 
             return bench.main(rest)
         if cmd == "validate":
-            from . import validate
+            from . import validate_cmd
 
-            return validate.main(rest)
-        from . import render as _render
+            return validate_cmd.main(rest)
+        from .render_cmd import COMMANDS
 
-        return _render.main(cmd, rest)
-    except (SceneError, RunError, RenderError, UsageError) as exc:
+        return COMMANDS[cmd](rest)
+    except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
 

@@ -1,31 +1,24 @@
-"""From a validated :class:`~taichi_mps.config.Scene` to particles and solver parameters.
+"""From a validated :class:`~taichi_mps.scene.schema.Scene` to particles and solver parameters.
 
 Geometry errors (a fluid block overlapping a wall or another block, particles outside the
-domain) are caught here, before anything runs, as :class:`~taichi_mps.config.SceneError`.
+domain) are caught here, before anything runs, as :class:`~taichi_mps.errors.SceneError`.
 """
 import numpy as np
 
-from . import builder
-from .config import Scene, SceneError
-from .params import SolverParams
-from .state import FLUID
+from . import geometry as builder
+from ..errors import SceneError, SettingError
+from .schema import Scene
+from ..solver.params import SolverParams
+from ..state import FLUID
 
 
 def solver_params(scene: Scene) -> SolverParams:
-    n = scene.numerics
-    ph = scene.physics
-    return SolverParams(
-        dim=scene.particles.dim, l0=scene.particles.l0, rho=ph.rho, nu=ph.nu,
-        gravity=tuple(ph.gravity) if ph.gravity else (),
-        re_nd_ratio=n.re_nd, re_grad_ratio=n.re_grad, re_lap_ratio=n.re_lap, beta=n.beta,
-        surface_count_ratio=n.surface_count_ratio, source=n.source,
-        source_gradient=n.source_gradient, pressure_gradient=n.pressure_gradient,
-        gamma=n.gamma, compressibility=n.compressibility, clamp_negative=n.clamp_negative,
-        cg_tol=n.cg_tol, cg_max_iter=n.cg_max_iter, guard=n.guard, pair_weights=n.pair_weights,
-        skin_ratio=n.skin,
-        preconditioner=n.preconditioner, ssor_omega=n.ssor_omega, collision=n.collision,
-        collision_ratio=n.collision_ratio, restitution=n.restitution, dt=n.dt, courant=n.courant,
-    )
+    """The solver parameters of a scene, field by field from its declared sections."""
+    try:
+        return SolverParams.from_sections(scene.particles.dim, scene.particles.l0, scene.physics,
+                                          scene.numerics)
+    except SettingError as exc:
+        raise SceneError(f"{scene.source_path or scene.name}: {exc}") from None
 
 
 def _solid_region(w, l0, dummy_default):

@@ -3,17 +3,21 @@
 After every step one reduction kernel reports: non-finite positions, velocities or
 pressures; the Courant number max|u| dt / l0; the largest displacement of a particle in the
 step (in l0); fluid particles found inside a solid wall region (leaked through a wall:
-removed and counted).  The :class:`~taichi_mps.simulation.Simulation` keeps the state at
-the start of each step on the device, so a bad step can be undone: retried with a smaller
-dt (adaptive dt) or reported with the last good state intact.
+removed and counted).  The :class:`~taichi_mps.solver.simulation.Simulation` keeps the
+state at the start of each step on the device (:mod:`.undo`), so a bad step can be undone:
+retried with a smaller dt (adaptive dt) or reported with the last good state intact.
+
+:class:`HealthPolicy` applies the scene's ``[health]`` section
+(:class:`~taichi_mps.solver.settings.Health`) to each step's report, and to the time step
+the run is about to take (a collapsing adaptive dt means the flow has blown up).
 """
 from dataclasses import dataclass
 
 import numpy as np
 import taichi as ti
 
-from . import backend
-from .state import FLUID, REMOVED
+from .. import backend
+from ..state import FLUID, REMOVED
 
 
 @dataclass
@@ -29,10 +33,12 @@ class HealthReport:
 @ti.data_oriented
 class HealthCheck(backend.FieldOwner):
     """``solids``: list of (outer_lo, outer_hi, hollow_lo, hollow_hi) wall regions (hollow
-    None for a solid box) -- a fluid particle in outer minus hollow has crossed a wall."""
+    None for a solid box) -- a fluid particle in outer minus hollow has crossed a wall.
+    ``before``: the undo buffer, holding the positions at the start of the step."""
 
-    def __init__(self, state, l0, solids=()):
+    def __init__(self, state, before, l0, solids=()):
         self.state = state
+        self.before = before
         self.capacity = state.capacity
         self.dim = state.dim
         self.l0 = float(l0)
@@ -43,11 +49,6 @@ class HealthCheck(backend.FieldOwner):
             hhi = np.full(self.dim, -big) if hhi is None else np.minimum(np.asarray(hhi, float), big)
             self.solids.append(tuple(tuple(float(c) for c in v) for v in (olo, ohi, hlo, hhi)))
         fb = self._open_fields()
-        self.x_prev = ti.Vector.field(self.dim, float)
-        self.v_prev = ti.Vector.field(self.dim, float)
-        self.p_prev = ti.field(float)
-        self.k_prev = ti.field(ti.i32)
-        fb.dense(ti.i, self.capacity).place(self.x_prev, self.v_prev, self.p_prev, self.k_prev)
         self.nonfinite = ti.field(ti.i32)
         self.first_bad = ti.field(ti.i32)
         self.vmax = ti.field(float)
@@ -56,23 +57,6 @@ class HealthCheck(backend.FieldOwner):
         self.leaked = ti.field(ti.i32)
         fb.place(self.nonfinite, self.first_bad, self.vmax, self.move, self.fastest, self.leaked)
         self._close_fields()
-
-    @ti.kernel
-    def save(self):
-        """Keep the state at the start of a step (for retries and the last good state)."""
-        for i in range(self.capacity):
-            self.x_prev[i] = self.state.x[i]
-            self.v_prev[i] = self.state.v[i]
-            self.p_prev[i] = self.state.p[i]
-            self.k_prev[i] = self.state.kind[i]
-
-    @ti.kernel
-    def restore(self):
-        for i in range(self.capacity):
-            self.state.x[i] = self.x_prev[i]
-            self.state.v[i] = self.v_prev[i]
-            self.state.p[i] = self.p_prev[i]
-            self.state.kind[i] = self.k_prev[i]
 
     @ti.func
     def _in_solid(self, xi):
@@ -108,7 +92,7 @@ class HealthCheck(backend.FieldOwner):
                     ti.atomic_min(self.first_bad[None], i)
                 elif k == FLUID:
                     ti.atomic_max(self.vmax[None], v.norm())
-                    ti.atomic_max(self.move[None], (x - self.x_prev[i]).norm())
+                    ti.atomic_max(self.move[None], (x - self.before.x[i]).norm())
                     if ti.static(len(self.solids) > 0):
                         if self._in_solid(x):
                             self.state.kind[i] = REMOVED
@@ -117,7 +101,7 @@ class HealthCheck(backend.FieldOwner):
         self.fastest[None] = -1
         for i in range(self.capacity):
             if self.state.kind[i] == FLUID:
-                if (self.state.x[i] - self.x_prev[i]).norm() == self.move[None]:
+                if (self.state.x[i] - self.before.x[i]).norm() == self.move[None]:
                     ti.atomic_max(self.fastest[None], i)
 
     def check(self, dt: float) -> HealthReport:
@@ -147,13 +131,27 @@ class HealthPolicy:
     unconverged solves stop; losing more than ``lost_fraction`` of the fluid stops.
     """
 
-    def __init__(self, cfg, adaptive: bool, n_fluid0: int):
+    def __init__(self, cfg, adaptive: bool, n_fluid0: int, dt: float = 0.0):
+        """``cfg``: a :class:`~taichi_mps.solver.settings.Health`; ``dt``: numerics.dt, the
+        reference of the dt-collapse rule."""
         self.cfg = cfg
+        self.dt0 = float(dt)
         self.adaptive = adaptive
         self.n_fluid0 = max(int(n_fluid0), 1)
         self.cg_streak = 0
         self.retries = 0
         self.warned = set()
+
+    def dt_collapsed(self, dt: float) -> bool:
+        """The adaptive time step about to be taken is below ``min_dt_ratio`` x numerics.dt:
+        the Courant number stays in bounds while the velocities run away, so the flow has
+        blown up (a stop)."""
+        return self.adaptive and dt < self.cfg.min_dt_ratio * self.dt0
+
+    def collapse_reason(self, dt: float, vmax: float, step: int, time: float) -> str:
+        return (f"the adaptive time step collapsed to {dt:.3g} s (below {self.cfg.min_dt_ratio:g} x "
+                f"numerics.dt) with velocities up to {vmax:.3g} m/s at step {step} (t = {time:.6g} s): "
+                f"the flow has blown up; likely fix: reduce numerics.dt or numerics.courant")
 
     def judge(self, info, health: HealthReport, removed_total: int, dt: float) -> Verdict:
         c = self.cfg

@@ -1,8 +1,15 @@
-"""Simulation: owns the state, the grid, the PPE and the solver, and runs the step.
+"""Simulation: owns the state, the neighbour structures, the PPE and the solver, and runs
+the step.
 
-It orchestrates and does not compute: every number comes from a kernel in :mod:`step`,
-:mod:`pressure` or :mod:`linalg`.  Nothing in :meth:`Simulation.step` allocates fields or
-copies whole arrays to the host.
+It orchestrates and does not compute: every number comes from a kernel in :mod:`.step`,
+:mod:`.pressure`, :mod:`~taichi_mps.linalg` or :mod:`~taichi_mps.search`.  Nothing in
+:meth:`Simulation.step` allocates fields or copies whole arrays to the host.
+
+The neighbour list and what reads it (the PPE, the step kernels) form one
+:class:`Workers` bundle: when a crowd outgrows the list the bundle is rebuilt whole, and
+the step asks for the current bundle after each refresh instead of holding on to parts of
+an old one.  :meth:`Simulation.state_dict` / :meth:`Simulation.load_state_dict` own what a
+checkpoint holds; the undo buffer (:mod:`.undo`) holds the state at the start of a step.
 """
 import math
 from dataclasses import dataclass
@@ -10,17 +17,24 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from . import backend
-from .grid import NeighbourGrid
+from .. import backend
+from ..linalg.jacobi import Jacobi
+from ..linalg.pcg import PCG, SolveInfo
+from ..linalg.ssor import SSOR
+from ..linalg.twolevel import CoarseStorageShort, TwoLevel
+from ..mps.weights import lattice_constants
+from ..search.grid import NeighbourGrid
+from ..search.nlist import NeighbourList
+from ..state import FLUID, WALL, ParticleState
 from .health import HealthCheck, HealthReport
-from .coarse import CoarseCorrection
-from .linalg import PCG, CoarseStorageShort, SolveInfo
-from .nlist import NeighbourList
 from .params import SolverParams
 from .pressure import PressureSystem
-from .state import FLUID, WALL, ParticleState
 from .step import StepKernels
-from .weights import lattice_constants
+from .stepping import TimeStepper
+from .undo import StateBuffer
+
+# the keys of state_dict() besides the particle arrays x, v, p, kind
+COUNTERS = ("time", "steps", "removed", "cg_total", "unconverged")
 
 
 @dataclass
@@ -38,6 +52,19 @@ class StepInfo:
 
 def _no_timer(phase):
     pass
+
+
+@dataclass
+class Workers:
+    """The neighbour list and the objects that read it, built and replaced together."""
+
+    nlist: NeighbourList
+    ppe: PressureSystem
+    kernels: StepKernels
+
+    def release(self):
+        for obj in (self.kernels, self.ppe, self.nlist):
+            obj.release()
 
 
 class Simulation:
@@ -71,6 +98,9 @@ class Simulation:
         # Room for every neighbour within the list radius at 1.5x the ideal lattice's count
         # (2x in 2D, where it is cheap); a denser crowd grows the list (see _build_list).
         ideal = lattice_constants(self.dim, params.l0, self.radius).count
+        self.workers = None
+        self.pcg = None
+        self.coarse = None
         self._make_workers(int(self.state.capacity * ideal * (2.0 if self.dim == 2 else 1.5)) + 64)
         self.time = 0.0
         self.steps = 0
@@ -78,41 +108,59 @@ class Simulation:
         self.last: Optional[StepInfo] = None
         self.cg_iterations_total = 0
         self.unconverged = 0
-        self.health = HealthCheck(self.state, params.l0, solids)
+        self.undo_buffer = StateBuffer(self.state)
+        self.health = HealthCheck(self.state, self.undo_buffer, params.l0, solids)
         self._saved = None
         # Particles outside the domain at start are removed now, not in the middle of a step.
         self.removed += self.rebuild_neighbours()
 
     def _make_workers(self, entries: int):
-        """The neighbour list and everything that reads it (rebuilt when the list grows)."""
+        """The neighbour list and everything that reads it (rebuilt whole when the list grows)."""
         p = self.params
-        for old in ("kernels", "ppe", "nlist"):
-            if hasattr(self, old):
-                getattr(self, old).release()
-        self.nlist = NeighbourList(self.state, self.grid, self.radius, entries)
-        self.ppe = PressureSystem(self.state, self.grid, self.nlist, p, store_weights=p.pair_weights)
-        self.kernels = StepKernels(self.state, self.nlist, p)
-        self._make_solver(getattr(self, "coarse", None) and self.coarse.band_entries)
+        if self.workers is not None:
+            self.workers.release()
+        nlist = NeighbourList(self.state, self.grid, self.radius, entries)
+        self.workers = Workers(nlist=nlist,
+                               ppe=PressureSystem(self.state, self.grid, nlist, p, store_weights=p.pair_weights),
+                               kernels=StepKernels(self.state, nlist, p))
+        self._make_solver(self.coarse.band_entries if self.coarse is not None else None)
+
+    # the current workers, for accessors, benchmarks and tests (the step reads self.workers)
+    @property
+    def nlist(self):
+        return self.workers.nlist
+
+    @property
+    def ppe(self):
+        return self.workers.ppe
+
+    @property
+    def kernels(self):
+        return self.workers.kernels
 
     def _make_solver(self, band_entries=None):
-        """The PCG, and for the two-level preconditioner its coarse correction with room
-        for ``band_entries`` (default: a guess from the particle count; grown on demand)."""
+        """The PCG and its preconditioner; the two-level one with room for ``band_entries``
+        (default: a guess from the particle count; grown on demand)."""
         p = self.params
-        for old in ("pcg", "coarse"):
-            if getattr(self, old, None) is not None:
-                getattr(self, old).release()
+        for old in (self.pcg, self.coarse):
+            if old is not None:
+                old.release()
         kind = p.resolved_preconditioner(backend.current()["device_arch"], self._unknowns)
         self.coarse = None
         if kind == "twolevel":
             # ~ n_coarse * bandwidth: aggregates of a few l0 across, a band of one row
             # (2D) or one plane (3D) of cells
             band_entries = band_entries or max(4096, 16 * self.state.capacity)
-            self.coarse = CoarseCorrection(self.grid, self.state.capacity, band_entries)
+            self.coarse = pre = TwoLevel(self.grid, self.state.capacity, band_entries)
+        elif kind == "ssor":
+            pre = SSOR(self.state.capacity, p.ssor_omega)
+        else:
+            pre = Jacobi()
         # Two iterations a launch, not eight: each unrolled copy of the coarse solve costs
         # ~2 s of JIT (batch 8: ~17 s to compile, batch 2: ~5 s, measured), and the extra
         # launches cost ~0.1 ms each against a ~0.7 ms iteration.
         batch = 2 if kind == "twolevel" else 8
-        self.pcg = PCG(self.state.capacity, preconditioner=kind, omega=p.ssor_omega, coarse=self.coarse, batch=batch)
+        self.pcg = PCG(self.state.capacity, preconditioner=pre, batch=batch)
 
     def _solve(self):
         p = self.params
@@ -124,7 +172,8 @@ class Simulation:
             return self.pcg.solve(self.ppe, self.state.p, self.ppe.rhs, self.tol, p.cg_max_iter)
 
     def rebuild_neighbours(self) -> int:
-        """Grid and neighbour list at the current positions; returns particles removed."""
+        """Grid and neighbour list at the current positions; returns particles removed
+        (the workers are replaced if the list had to grow)."""
         removed = self.grid.build()
         self._build_list()
         self._list_valid = True
@@ -174,40 +223,43 @@ class Simulation:
                 dt = min(dt, p.viscous_number * p.l0 ** 2 / p.nu)
         return dt
 
+    def max_speed(self) -> float:
+        """max |u| over the fluid (one device reduction)."""
+        return self.workers.kernels.max_speed()
+
     def step(self, dt: Optional[float] = None, timer=None) -> StepInfo:
-        """Advance one semi-implicit step (see :mod:`step` for the sequence).
+        """Advance one semi-implicit step (see :mod:`.step` for the sequence).
 
         ``timer``, if given, is called as ``timer(phase)`` after each phase (the benchmark
         synchronises the device there); ``None`` in normal runs.
         """
         p = self.params
         dt = self.choose_dt() if dt is None else float(dt)
-        k = self.kernels
         mark = timer or _no_timer
-        self.health.save()
+        self.undo_buffer.save()
         self._saved = (self.time, self.steps, self.removed, self.cg_iterations_total, self.unconverged, self.last)
         removed = self.refresh_neighbours()
-        k = self.kernels  # (rebuilt if the list grew)
         mark("grid")
-        k.explicit(dt)
+        self.workers.kernels.explicit(dt)
         if p.collision:
-            k.collision(dt)
+            self.workers.kernels.collision(dt)
         mark("explicit")
-        # the explicit move took every particle to r*: check the skin again
+        # the explicit move took every particle to r*: check the skin again (the workers
+        # are replaced if the list grows, so each phase below reads the current bundle)
         removed += self.refresh_neighbours()
-        k = self.kernels
+        w = self.workers
         mark("grid")
-        k.number_density()
-        self.ppe.mark_rows(dt)
-        pinned = self.ppe.anchor()
+        w.kernels.number_density()
+        w.ppe.mark_rows(dt)
+        pinned = w.ppe.anchor()
         mark("density_surface")
-        self.ppe.source(dt, p.source, p.source_gradient == "corrected", p.gamma)
+        w.ppe.source(dt, p.source, p.source_gradient == "corrected", p.gamma)
         mark("ppe_source")
         info = self._solve()
         mark("cg")
         if p.clamp_negative:
-            k.clamp_negative()
-        k.correct(dt)
+            w.kernels.clamp_negative()
+        w.kernels.correct(dt)
         mark("pressure_gradient")
         health = self.health.check(dt)
         removed += health.leaked
@@ -223,21 +275,58 @@ class Simulation:
         """Return to the state at the start of the last step (the last good state)."""
         if self._saved is None:
             raise RuntimeError("no step to undo")
-        self.health.restore()
+        self.undo_buffer.restore()
         self.invalidate_neighbours()
         (self.time, self.steps, self.removed, self.cg_iterations_total, self.unconverged,
          self.last) = self._saved
         self._saved = None
 
-    def run(self, until: float, callback: Optional[Callable[["Simulation", StepInfo], None]] = None):
-        """Step until ``time >= until`` (the last step is shortened to land on it)."""
+    def run(self, until: float, callback: Optional[Callable[["Simulation", StepInfo], None]] = None,
+            policy=None):
+        """Step until ``time >= until`` (the last step is shortened to land on it), by the
+        same :class:`~.stepping.TimeStepper` as a scene run.  With a ``policy``
+        (:class:`~.health.HealthPolicy`) bad steps are retried or stop the loop; returns
+        the last :class:`StepInfo`."""
         eps = 1e-9 * max(1.0, abs(until))
+        stepper = TimeStepper(self, policy)
         while self.time < until - eps:
-            dt = min(self.choose_dt(), until - self.time)
-            info = self.step(dt)
-            if callback is not None:
-                callback(self, info)
+            adv = stepper.advance(until)
+            if adv.info is not None and callback is not None:
+                callback(self, adv.info)
+            if adv.stopped:
+                break
         return self.last
+
+    # ---- checkpoints ---------------------------------------------------------------------
+    def state_dict(self) -> dict:
+        """Everything that defines the trajectory from here: the particle arrays (numpy)
+        and the clock and counters (``COUNTERS``)."""
+        snap = self.state.to_numpy()
+        out = {k: snap[k] for k in ("x", "v", "p", "kind")}
+        out.update(time=self.time, steps=self.steps, removed=self.removed,
+                   cg_total=self.cg_iterations_total, unconverged=self.unconverged)
+        return out
+
+    def load_state_dict(self, d: dict):
+        """Continue from a :meth:`state_dict`; raises ``ValueError`` on a shape mismatch."""
+        st = self.state
+        x = np.asarray(d["x"])
+        if x.shape != (st.capacity, st.dim):
+            raise ValueError(f"the state holds {x.shape[0]} particles in {x.shape[1]}D, this "
+                             f"simulation has {st.capacity} in {st.dim}D")
+        real = backend.np_real()
+        st.x.from_numpy(x.astype(real))
+        st.v.from_numpy(np.asarray(d["v"]).astype(real))
+        st.p.from_numpy(np.asarray(d["p"]).astype(real))
+        st.kind.from_numpy(np.asarray(d["kind"]).astype(np.int32))
+        self.time = float(d["time"])
+        self.steps = int(d["steps"])
+        self.removed = int(d.get("removed", 0))
+        self.cg_iterations_total = int(d.get("cg_total", 0))
+        self.unconverged = int(d.get("unconverged", 0))
+        self.last = None
+        self._saved = None
+        self.invalidate_neighbours()
 
     # ---- accessors for probes, I/O and tests -----------------------------------------------
     def to_numpy(self) -> dict:
@@ -245,6 +334,6 @@ class Simulation:
 
     def release(self):
         """Free every field now (also done when the object is garbage-collected)."""
-        for obj in (self.pcg, self.coarse, self.kernels, self.ppe, self.nlist, self.health, self.grid, self.state):
+        for obj in (self.pcg, self.coarse, self.workers, self.health, self.undo_buffer, self.grid, self.state):
             if obj is not None:
                 obj.release()

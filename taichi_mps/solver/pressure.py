@@ -20,14 +20,19 @@ Source terms ``b`` (``n*``, ``u*`` after the explicit step):
 """
 import taichi as ti
 
-from . import backend, operators
-from .state import FLUID, M_ALL, M_SOLVE, WALL
-from .weights import weight
+from .. import backend
+from ..mps import operators
+from ..state import FLUID, M_ALL, M_SOLVE, WALL
+from ..mps.weights import weight
 
 
 @ti.data_oriented
 class PressureSystem(backend.FieldOwner):
-    """PPE rows of one state: ``active``, ``diag``, ``rhs``, ``surface`` and the matvec."""
+    """PPE rows of one state: ``active``, ``diag``, ``rhs``, ``surface`` and the matvec.
+
+    The operator interface the PCG and its preconditioners use: ``active[i]``, ``diag[i]``,
+    ``apply(x, i)`` (``(A x)_i``), and with stored pair weights (``has_entries``) the
+    entries ``pair_entries(i)``, ``entry_col(k)``, ``entry_coupling(k)``."""
 
     def __init__(self, state, grid, nb, p, store_weights=True):
         """``p`` is a :class:`SolverParams`; ``nb`` the neighbour structure the operators
@@ -40,6 +45,7 @@ class PressureSystem(backend.FieldOwner):
         self.grid = grid
         self.nb = nb
         self.store_weights = bool(store_weights) and hasattr(nb, "nbr")
+        self.has_entries = self.store_weights
         self.dim = state.dim
         self.capacity = state.capacity
         self.re_lap = p.re_lap
@@ -136,11 +142,24 @@ class PressureSystem(backend.FieldOwner):
                     acc.touch = 1
         self.n_pair[i] = m - k0
 
+    # ---- the entries, for preconditioners (with stored pair weights) ---------------------
+    # Row i's off-diagonal entries are k in pair_entries(i): column entry_col(k) and
+    # A_ij = -entry_coupling(k).  Preconditioners read the operator through these alone.
     @ti.func
     def pair_entries(self, i):
-        """(first, end) of row i's matvec entries (``nb.nbr[k]``, weight ``w_pair[k]``)."""
+        """(first, end) of row i's matvec entries."""
         k0, _ = self.nb.solve_entries(i)
         return k0, k0 + self.n_pair[i]
+
+    @ti.func
+    def entry_col(self, k):
+        """The column j of entry k."""
+        return self.nb.nbr[k]
+
+    @ti.func
+    def entry_coupling(self, k):
+        """-A_ij of entry k: c w_ij (the Laplacian coefficient times the pair weight)."""
+        return self.lap_coef * self.w_pair[k]
 
     def _diag_body(self):
         re = self.re_lap

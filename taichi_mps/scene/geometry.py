@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from .state import DUMMY, FLUID, WALL
+from ..state import DUMMY, FLUID, WALL
 
 
 def default_dummy_layers(re_nd_ratio: float) -> int:

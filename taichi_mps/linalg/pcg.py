@@ -1,13 +1,23 @@
-"""Jacobi-preconditioned conjugate gradients on Taichi fields, matrix-free.
+"""Preconditioned conjugate gradients on Taichi fields, matrix-free.
 
 The operator is any data-oriented object with (SPlisHSPlasH-style: a matvec and a diagonal):
 
 * ``op.active[i]`` -- 1 where row i is an unknown, 0 elsewhere (those entries stay 0);
 * ``op.diag[i]``   -- the diagonal of the operator (the Jacobi preconditioner);
 * ``op.apply(x, i)`` -- a ``ti.func`` returning ``(A x)_i`` by a neighbour loop; entries
-  of ``x`` at inactive rows are held at exactly 0, so it may read them.
+  of ``x`` at inactive rows are held at exactly 0, so it may read them;
+* for preconditioners that read entries (``needs_entries``): ``op.has_entries`` and the
+  ``ti.func`` accessors ``op.pair_entries(i) -> (k0, k1)``, ``op.entry_col(k) -> j`` and
+  ``op.entry_coupling(k) -> -A_ij``.
 
 ``A`` must be symmetric positive definite on the active rows.
+
+A preconditioner is an object (one module each: :mod:`.jacobi`, :mod:`.ssor`,
+:mod:`.twolevel`) with ``prepare(op)`` (host, before a solve), the ``ti.func``s
+``setup(op)`` (in the solve's first launch) and ``apply(op, r, z)``, and the flags
+``refines`` and ``needs_entries``.  The PCG computes ``z = D^-1 r`` in its update loop, where
+it is free; ``apply`` then replaces it (SSOR) or adds to it (two-level), and does nothing
+for Jacobi (``refines = False``).  A new preconditioner is one new module.
 
 The whole iteration runs on the device: one kernel launch performs ``batch`` CG iterations
 (statically unrolled), the convergence test is made on the device after every iteration,
@@ -21,18 +31,10 @@ from dataclasses import dataclass
 
 import taichi as ti
 
-from . import backend
+from .. import backend
+from .jacobi import Jacobi
 
 _CHUNK = 256
-PRECONDITIONERS = ("jacobi", "ssor", "twolevel")
-
-
-class CoarseStorageShort(RuntimeError):
-    """The two-level preconditioner's band storage is too small for this system."""
-
-    def __init__(self, need: int):
-        super().__init__(f"coarse band needs {need} entries")
-        self.need = int(need)
 
 
 @dataclass
@@ -48,24 +50,11 @@ class SolveInfo:
 class PCG(backend.FieldOwner):
     """Workspace (r, z, d, q and scalars) for vectors of length ``capacity``."""
 
-    def __init__(self, capacity: int, batch: int = 8, serial_matvec=None, preconditioner: str = "jacobi",
-                 omega: float = 1.7, coarse=None):
-        """``preconditioner``: ``jacobi`` (M = D), ``ssor`` (M = (D/w + L) (D/w)^-1 (D/w + U),
-        serial sweeps: for the CPU; needs an operator with stored pair weights) or
-        ``twolevel`` (M^-1 = D^-1 + Z E^-1 Z^T with ``coarse``, a
-        :class:`~taichi_mps.coarse.CoarseCorrection` prepared for the operator before each
-        solve; needs stored pair weights)."""
-        if preconditioner not in PRECONDITIONERS:
-            raise ValueError(f"preconditioner = {preconditioner!r}: expected one of {', '.join(PRECONDITIONERS)}")
-        if (preconditioner == "twolevel") != (coarse is not None):
-            raise ValueError("preconditioner = 'twolevel' takes a CoarseCorrection, and only it does")
-        self.coarse = coarse
-        self.twolevel = coarse is not None
-        if not 0.0 < omega < 2.0:
-            raise ValueError(f"omega = {omega!r}: SSOR needs 0 < omega < 2")
-        self.preconditioner = preconditioner
-        self.ssor = preconditioner == "ssor"
-        self.omega = float(omega)
+    def __init__(self, capacity: int, batch: int = 8, serial_matvec=None, preconditioner=None):
+        """``preconditioner``: an object as described in the module docstring (default
+        :class:`~.jacobi.Jacobi`)."""
+        self.pre = preconditioner if preconditioner is not None else Jacobi()
+        self.preconditioner = self.pre.name
         self.capacity = int(capacity)
         self.batch = int(batch)
         self.nchunks = (self.capacity + _CHUNK - 1) // _CHUNK
@@ -127,12 +116,9 @@ class PCG(backend.FieldOwner):
             self.part_a[c] = s_rz
             self.part_b[c] = s_rr
             self.part_c[c] = s_bb
-        if ti.static(self.twolevel):
-            self.coarse.factor(op)
-            self.coarse.add_correction(op, self.r, self.z)
-        if ti.static(self.ssor):
-            self._ssor(op)
-        if ti.static(self.ssor or self.twolevel):
+        if ti.static(self.pre.refines):
+            self.pre.setup(op)
+            self.pre.apply(op, self.r, self.z)
             ti.loop_config(serialize=self.serial_cheap)
             for c in range(self.nchunks):
                 s_rz = 0.0
@@ -200,14 +186,11 @@ class PCG(backend.FieldOwner):
                             s_rr += ri * ri
                     self.part_a[c] = s_rz
                     self.part_b[c] = s_rr
-            if ti.static(self.ssor or self.twolevel):
+            if ti.static(self.pre.refines):
                 # z = M^-1 r replaces (SSOR) or adds to (two-level) the Jacobi z above, and
                 # r.z with it
                 if not self.done[None]:
-                    if ti.static(self.ssor):
-                        self._ssor(op)
-                    else:
-                        self.coarse.add_correction(op, self.r, self.z)
+                    self.pre.apply(op, self.r, self.z)
                 ti.loop_config(serialize=self.serial_cheap)
                 for c in range(self.nchunks):
                     if not self.done[None]:
@@ -235,50 +218,17 @@ class PCG(backend.FieldOwner):
             for i in range(self.capacity):
                 self.d[i] = self.z[i] + self.beta[None] * self.d[i]
 
-    @ti.func
-    def _ssor(self, op: ti.template()):
-        """z = M^-1 r for SSOR, M = (D/w + L) (D/w)^-1 (D/w + U) (Saad, Iterative Methods for
-        Sparse Linear Systems, 2nd ed., §10.2; the constant factor w(2-w) is left out: CG is
-        invariant to it).  With A = D - c W (``op.apply``), L_ij = -c w_ij for j < i: a
-        forward sweep (D/w + L) y = r, then a backward one (D/w + U) z = (D/w) y, each serial
-        in particle order over the stored pair weights."""
-        w = ti.static(self.omega)
-        ti.loop_config(serialize=True)
-        for i in range(self.capacity):
-            yi = 0.0
-            if op.active[i]:
-                s = self.r[i]
-                k0, k1 = op.pair_entries(i)
-                for k in range(k0, k1):
-                    j = op.nb.nbr[k]
-                    if j < i:
-                        s += op.lap_coef * op.w_pair[k] * self.z[j]
-                yi = s * w / op.diag[i]
-            self.z[i] = yi
-        ti.loop_config(serialize=True)
-        for s_ in range(self.capacity):
-            i = self.capacity - 1 - s_
-            if op.active[i]:
-                s = 0.0
-                k0, k1 = op.pair_entries(i)
-                for k in range(k0, k1):
-                    j = op.nb.nbr[k]
-                    if j > i:
-                        s += op.lap_coef * op.w_pair[k] * self.z[j]
-                self.z[i] += s * w / op.diag[i]
-
     def solve(self, op, x, b, tol: float, max_iter: int) -> SolveInfo:
         """Solve ``A x = b`` on ``op.active`` rows, starting from ``x`` (warm start).
 
         Stops when ``|r| <= tol |b|`` or after ``max_iter`` iterations.  A zero right-hand
-        side gives ``x = 0``.  With the two-level preconditioner, raises
-        :class:`CoarseStorageShort` (before touching ``x``) when its band storage is too
-        small: the owner makes a larger one and a new PCG, and solves again.
+        side gives ``x = 0``.  The preconditioner's ``prepare`` runs first and may raise
+        (the two-level one's :class:`~.twolevel.CoarseStorageShort`, before ``x`` is
+        touched): the owner then makes a larger one and a new PCG, and solves again.
         """
-        if self.twolevel:
-            need = int(self.coarse.prepare(op))
-            if need > self.coarse.band_entries:
-                raise CoarseStorageShort(need)
+        if self.pre.needs_entries and not getattr(op, "has_entries", False):
+            raise ValueError(f"the {self.pre.name} preconditioner needs an operator with stored entries")
+        self.pre.prepare(op)
         self._start(op, x, b, tol, max_iter)
         bb = float(self.bb[None])
         if bb == 0.0:

@@ -1,0 +1,1 @@
+"""Shipped scene files (package data; see taichi_mps.scene.catalog)."""

@@ -1,0 +1,40 @@
+"""Argument-parsing helpers shared by the command-line front ends."""
+import argparse
+import math
+import sys
+
+from ..backend import ARCHS, PRECISIONS
+from ..errors import UsageError
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse whose errors raise :class:`~taichi_mps.errors.UsageError` (exit 2, one message)."""
+
+    def error(self, message):
+        self.print_usage(sys.stderr)
+        raise UsageError(message)
+
+
+def positive(text):
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number")
+    if not (v > 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a positive number")
+    return v
+
+
+def non_negative(text):
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number")
+    if not (v >= 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a number >= 0")
+    return v
+
+
+def backend_args(p):
+    p.add_argument("--arch", default="cpu", choices=ARCHS, help="Taichi backend (default cpu)")
+    p.add_argument("--precision", default="f64", choices=PRECISIONS, help="floating point (default f64)")

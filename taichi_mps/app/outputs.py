@@ -1,0 +1,173 @@
+"""The outputs of a run: their schedules, the writers and the summary.
+
+Every file is written atomically (:mod:`taichi_mps.io.atomic`).  Probes read numpy
+snapshots; nothing here reaches into the solver beyond its accessors (``to_numpy``,
+``state_dict``, ``last`` and the counters).
+"""
+import math
+import os
+import platform
+
+import numpy as np
+
+from .. import backend
+from ..io import checkpoint as ckpt
+from ..io import probes_csv
+from ..io.vtk import read_pvd, write_pvd, write_vtp
+from ..scene.probes import make_probes
+from ..scene.schema import scene_to_dict
+from ..state import FLUID, Kind
+
+
+class Schedule:
+    """Event times k*interval; ``due(t)`` is true once per event at the first t reaching it."""
+
+    def __init__(self, interval, start_time=0.0, include_start=True):
+        self.interval = interval
+        if interval <= 0:
+            self.next = math.inf
+            return
+        k = math.ceil(start_time / interval - 1e-6)
+        if not include_start and abs(k * interval - start_time) < 1e-6 * interval:
+            k += 1
+        self.k = k
+        self.next = k * interval
+
+    def due(self, t, dt_hint=0.0):
+        if t >= self.next - 1e-6 * max(self.interval, dt_hint):
+            self.k = math.floor(t / self.interval + 1e-6) + 1
+            self.next = self.k * self.interval
+            return True
+        return False
+
+
+class Outputs:
+    """probes.csv, ParaView snapshots, frames and checkpoints of one run in ``rundir``."""
+
+    def __init__(self, scene, rundir, sim, x0, kind0, renderer=None, frame_every=None, checkpoint_every=None):
+        self.scene = scene
+        self.dir = rundir
+        self.sim = sim
+        self.renderer = renderer
+        self.frame_every = scene.render.frame_interval if frame_every is None else frame_every
+        self.checkpoint_every = scene.run.checkpoint_interval if checkpoint_every is None else checkpoint_every
+        self.probes = make_probes(scene, x0, kind0)
+        self.table = probes_csv.ProbeTable(rundir.join("probes.csv"), [p.name for p in self.probes])
+        self.snapshots = []
+        self.frames = 0
+
+    # ---- resume --------------------------------------------------------------------------
+    def restore(self, time, frames):
+        """Keep the rows and snapshots of the run being resumed up to ``time``."""
+        self.frames = frames
+        old_csv = self.dir.join("probes.csv")
+        if os.path.exists(old_csv):
+            rows = probes_csv.read(old_csv)
+            keep = [i for i, t in enumerate(rows["t"]) if t <= time + 1e-12]
+            self.table.extend_from([[rows[c][i] if c in rows else float("nan") for c in self.table.columns]
+                                    for i in keep])
+        pvd = self.dir.join("particles", "particles.pvd")
+        if os.path.exists(pvd):
+            self.snapshots = [(t, os.path.relpath(f, os.path.dirname(pvd)))
+                              for t, f in read_pvd(pvd) if t <= time + 1e-12]
+
+    # ---- schedules -----------------------------------------------------------------------
+    def start(self):
+        """Schedules from the simulation's current time (t = 0 included on a fresh run)."""
+        sim = self.sim
+        start = sim.time
+        fresh = start == 0.0 and sim.steps == 0
+        self.out_s = Schedule(self.scene.run.output_interval, start, include_start=fresh)
+        self.snap_s = Schedule(self.scene.run.snapshot_interval, start, include_start=fresh)
+        self.frame_s = Schedule(self.frame_every if self.renderer else 0.0, start, include_start=fresh)
+        self.ckpt_s = Schedule(self.checkpoint_every, start, include_start=False)
+
+    def write_due(self, extra, dt=0.0, checkpoints=True):
+        """Write whatever is due at the simulation's time; ``extra()`` gives the run's own
+        counters for a checkpoint."""
+        t = self.sim.time
+        want = [self.out_s.due(t, dt), self.snap_s.due(t, dt), self.frame_s.due(t, dt),
+                self.ckpt_s.due(t, dt) if checkpoints else False]
+        if not any(want):
+            return
+        snap = self.sim.to_numpy()
+        if want[0]:
+            self._row(snap)
+            self.table.flush()
+        if want[1]:
+            self._snapshot(snap)
+        if want[2]:
+            self._frame(snap)
+        if want[3]:
+            self.checkpoint(extra())
+
+    # ---- writers -------------------------------------------------------------------------
+    def _row(self, snap):
+        sim = self.sim
+        info = sim.last
+        row = {"t": sim.time, "step": sim.steps, "dt": info.dt if info else 0.0,
+               "cg_iterations": info.solve.iterations if info else 0,
+               "cg_residual": info.solve.residual if info else 0.0,
+               "n_fluid": int((snap["kind"] == FLUID).sum()), "n_removed": sim.removed}
+        for p in self.probes:
+            row[p.name] = p(snap)
+        self.table.add(row)
+
+    def _snapshot(self, snap):
+        folder = self.dir.join("particles")
+        name = f"particles_{len(self.snapshots):05d}.vtp"
+        present = snap["kind"] != Kind.REMOVED
+        write_vtp(os.path.join(folder, name), snap["x"][present], {
+            "velocity": snap["v"][present], "pressure": snap["p"][present],
+            "number_density": snap["n"][present], "kind": snap["kind"][present].astype(np.int32)})
+        self.snapshots.append((self.sim.time, name))
+        write_pvd(os.path.join(folder, "particles.pvd"), self.snapshots)
+
+    def _frame(self, snap):
+        if self.renderer is None:
+            return
+        self.renderer.frame(snap, self.sim.time, self.frames)
+        self.frames += 1
+
+    def checkpoint(self, extra) -> str:
+        sim = self.sim
+        path = self.dir.join("checkpoints", f"checkpoint_{sim.steps:09d}.npz")
+        ckpt.save(path, sim.state_dict(), dict(extra, frames=self.frames))
+        # a run resumed from here builds its neighbour list at these positions: so does this one
+        sim.invalidate_neighbours()
+        return path
+
+    def finish(self):
+        self.table.flush()
+        if self.renderer is not None:
+            self.renderer.finish()
+
+
+def summary(scene, sim, outputs, *, status, reason, counts, wall, rate, cg_max, warnings, resumed_from):
+    """The content of summary.json."""
+    cur = backend.current()
+    return {
+        "scene": scene.name,
+        "scene_file": scene.source_path,
+        "status": status,
+        "reason": reason,
+        "arch": cur["arch"], "device_arch": cur["device_arch"], "precision": cur["precision"],
+        "taichi_version": cur["taichi_version"],
+        "python": platform.python_version(), "machine": platform.machine(),
+        "particles": dict(counts, total=sum(counts.values())),
+        "steps": sim.steps,
+        "simulated_time": sim.time,
+        "wall_time_s": wall,
+        "particle_steps_per_s": rate,
+        "cg_iterations": {"mean": sim.cg_iterations_total / max(sim.steps, 1), "max": cg_max},
+        # what numerics.preconditioner = "auto" resolved to for this run
+        "preconditioner": sim.pcg.preconditioner,
+        "neighbour_list_builds": sim.list_builds,
+        "unconverged_solves": sim.unconverged,
+        "removed_particles": sim.removed,
+        "frames": outputs.frames,
+        "warnings": warnings,
+        "probes": {p.name: p.describe() for p in outputs.probes},
+        "config": scene_to_dict(scene),
+        "resumed_from": resumed_from,
+    }

@@ -1,0 +1,45 @@
+"""``python -m taichi_mps validate [gradient|hydrostatic|lobovsky|all] [--quick]``.
+
+The front end of :mod:`taichi_mps.validate` (which runs no argument parsing itself).
+Writes ``renders/validation/<case>/report.md`` (tables, plots, CSVs) and prints the
+headline tables.  See each module for what it reproduces.
+"""
+import os
+import sys
+
+from .. import backend
+from .args import Parser, backend_args
+from .runner import run_quiet
+
+CASES = ("gradient", "hydrostatic", "lobovsky", "all")
+
+
+def main(argv):
+    p = Parser(prog="python -m taichi_mps validate", description="Regenerate the validation reports.")
+    p.add_argument("case", nargs="?", default="all", choices=CASES)
+    p.add_argument("--quick", action="store_true", help="coarse, short versions (minutes)")
+    p.add_argument("--out", default=os.path.join("renders", "validation"))
+    p.add_argument("--only", action="append", choices=("2D", "3D"), help="hydrostatic: one tank only")
+    p.add_argument("--reuse", action="store_true",
+                   help="hydrostatic, lobovsky: read finished runs with the same configuration instead of rerunning")
+    backend_args(p)
+    a = p.parse_args(argv)
+    backend.init(arch=a.arch, precision=a.precision)
+    todo = ("gradient", "hydrostatic", "lobovsky") if a.case == "all" else (a.case,)
+    for case in todo:
+        out = os.path.join(a.out, case)
+        if case == "gradient":
+            from ..validate import gradient as m
+
+            rep, _ = m.run(out, quick=a.quick)
+        elif case == "hydrostatic":
+            from ..validate import hydrostatic as m
+
+            rep, _ = m.run(out, run_quiet, quick=a.quick, only=a.only, reuse=a.reuse)
+        else:
+            from ..validate import lobovsky as m
+
+            rep, _ = m.run(out, run_quiet, quick=a.quick, reuse=a.reuse)
+        print(rep.markdown())
+        print(f"[{case}] report: {os.path.join(out, 'report.md')}", file=sys.stderr)
+    return 0

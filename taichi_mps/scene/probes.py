@@ -1,0 +1,172 @@
+"""Probes: scalar measurements of a particle snapshot, written as probes.csv columns.
+
+Each probe reads the numpy snapshot ``{"x", "v", "p", "kind"}`` (never the solver).
+Heights are reported at the top of the highest particle's cell, i.e. its centre + l0/2, so
+still water of depth H reads exactly H (fluid blocks are cell-centred lattices).
+
+* ``pressure``        p at a point: the nearest WALL particle's pressure (``nearest_wall``,
+                      the seed paper's bottom-centre probe) or the MPS-weighted mean of
+                      fluid and wall pressures within re_nd (``kernel``).
+* ``surface_height``  highest fluid particle (the seed paper's measure).
+* ``surface_median``  median over columns (l0-wide bins of the horizontal coordinates) of
+                      each column's highest fluid particle: insensitive to single splashes.
+* ``water_level``     gauge at horizontal position x, over the fluid particles within l0 of
+                      the vertical line: ``contiguous`` (default) -- the top of the column
+                      connected to the lowest of them, a vertical gap over 2 l0 ending it, so
+                      spray and a jet passing overhead do not count (what a wave gauge
+                      sees); ``highest`` -- the highest of them.
+* ``front``           leading fluid particle's distance from a back wall's inner face.
+* ``kinetic_energy``  sum 1/2 rho l0^d |u|^2 over fluid particles.
+* ``fluid_count``     fluid particles present.
+* ``density_error``   mean |n/n0 - 1| over fluid particles that are not on the free surface
+                      (n >= beta n0); ``density_mean`` the signed mean n/n0 - 1 (compression).
+"""
+from typing import Callable, Dict
+
+import numpy as np
+
+from ..state import FLUID, WALL
+from ..mps.weights import lattice_constants
+
+PRESSURE_METHODS = ("nearest_wall", "kernel")
+
+# kind -> function(probe, snap) -> float; one function per kind, registered below
+_KINDS: Dict[str, Callable] = {}
+
+
+def probe_kind(name):
+    """Register the measurement of probe kind ``name``."""
+    def register(fn):
+        _KINDS[name] = fn
+        return fn
+    return register
+
+
+class Probe:
+    """One configured probe: its settings, the lattice constants it needs, and (for a
+    nearest-wall pressure probe) the wall particle it reads, chosen at t = 0."""
+
+    def __init__(self, cfg, l0, dim, rho, x0, kind0, *, re_nd, beta):
+        self.name = cfg.name
+        self.kind = cfg.kind
+        self.cfg = cfg
+        self.l0 = l0
+        self.dim = dim
+        self.rho = rho
+        self.reference = cfg.reference
+        self.index = None
+        self.re = re_nd * l0
+        self.n0 = lattice_constants(dim, l0, self.re).n0
+        self.beta = beta
+        self.measure = _KINDS[cfg.kind]
+        if cfg.kind == "pressure" and cfg.method == "nearest_wall":
+            walls = np.flatnonzero(kind0 == WALL)
+            if len(walls) == 0:
+                raise ValueError(f"probe {cfg.name}: nearest_wall needs wall particles")
+            pos = np.asarray(cfg.position)
+            self.index = int(walls[np.argmin(((x0[walls] - pos) ** 2).sum(1))])
+
+    def describe(self) -> dict:
+        out = {"kind": self.kind, "reference": self.reference}
+        if self.index is not None:
+            out["particle"] = self.index
+        return out
+
+    def __call__(self, snap) -> float:
+        return self.measure(self, snap)
+
+
+def _fluid_x(snap):
+    return snap["x"][snap["kind"] == FLUID]
+
+
+@probe_kind("pressure")
+def _pressure(pr, snap):
+    if pr.index is not None:
+        return float(snap["p"][pr.index])
+    x, kind = snap["x"], snap["kind"]
+    sel = (kind == FLUID) | (kind == WALL)
+    r = np.sqrt(((x[sel] - np.asarray(pr.cfg.position)) ** 2).sum(1))
+    near = (r < pr.re) & (r > 0)
+    w = pr.re / r[near] - 1.0
+    return float((w * snap["p"][sel][near]).sum() / w.sum()) if near.any() else float("nan")
+
+
+@probe_kind("surface_height")
+def _surface_height(pr, snap):
+    xf = _fluid_x(snap)
+    return float(xf[:, -1].max() + 0.5 * pr.l0) if len(xf) else float("nan")
+
+
+@probe_kind("surface_median")
+def _surface_median(pr, snap):
+    xf = _fluid_x(snap)
+    if not len(xf):
+        return float("nan")
+    cols = np.floor(xf[:, :-1] / pr.l0).astype(np.int64)
+    _, inv = np.unique(cols, axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    tops = np.full(inv.max() + 1, -np.inf)
+    np.maximum.at(tops, inv, xf[:, -1])
+    return float(np.median(tops) + 0.5 * pr.l0)
+
+
+@probe_kind("water_level")
+def _water_level(pr, snap):
+    xf = _fluid_x(snap)
+    if not len(xf):
+        return float("nan")
+    dist = np.sqrt(((xf[:, :-1] - np.asarray(pr.cfg.x)) ** 2).sum(1))
+    near = dist < pr.l0
+    if not near.any():
+        return 0.0
+    z = np.sort(xf[near, -1])
+    if pr.cfg.level == "contiguous":
+        gaps = np.flatnonzero(np.diff(z) > 2.0 * pr.l0)
+        if gaps.size:
+            z = z[:gaps[0] + 1]
+    return float(z[-1] + 0.5 * pr.l0)
+
+
+@probe_kind("front")
+def _front(pr, snap):
+    xf = _fluid_x(snap)
+    return float(xf[:, 0].max() + 0.5 * pr.l0 - pr.cfg.wall) if len(xf) else float("nan")
+
+
+@probe_kind("kinetic_energy")
+def _kinetic_energy(pr, snap):
+    v = snap["v"][snap["kind"] == FLUID]
+    return float(0.5 * pr.rho * pr.l0 ** pr.dim * (v * v).sum())
+
+
+@probe_kind("fluid_count")
+def _fluid_count(pr, snap):
+    return float((snap["kind"] == FLUID).sum())
+
+
+def _compression(pr, snap):
+    n = snap["n"][snap["kind"] == FLUID] / pr.n0
+    return n[n >= pr.beta]
+
+
+@probe_kind("density_error")
+def _density_error(pr, snap):
+    n = _compression(pr, snap)
+    return float(np.abs(n - 1).mean()) if n.size else float("nan")
+
+
+@probe_kind("density_mean")
+def _density_mean(pr, snap):
+    n = _compression(pr, snap)
+    return float((n - 1).mean()) if n.size else float("nan")
+
+
+PROBE_KINDS = tuple(_KINDS)
+
+
+def make_probes(scene, x0, kind0):
+    ph = scene.physics
+    n = scene.numerics
+    return [Probe(c, scene.particles.l0, scene.particles.dim, ph.rho, x0, kind0, re_nd=n.re_nd, beta=n.beta)
+            for c in scene.probe]

@@ -1,0 +1,296 @@
+"""Typed, validated scene configuration from TOML.
+
+A scene file is parsed with ``tomllib`` and checked against the dataclasses below.  Each
+field declares its type and allowed range or choices (``spec``); every error names the
+file, the key path and what is allowed, and unknown keys get a did-you-mean::
+
+    scenes/x.toml: numerics.source = "divergance": expected one of pnd, divergence, mixed
+
+Overrides (``--set numerics.source=pnd``) are applied to the raw TOML before validation,
+so they are checked exactly like the file.  The [physics], [numerics] and [health] sections are declared with the solver
+(:mod:`taichi_mps.solver.settings`), the rest here; ``scenes/README.md``'s tables are
+generated from these declarations (:mod:`taichi_mps.scene.docs`).
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+from dataclasses import dataclass, field
+from typing import Any, List, Optional, Tuple
+
+from .. import options
+from ..errors import SceneError, SettingError
+from ..io.probes_csv import BASE_COLUMNS
+from ..options import spec
+from ..render.colors import FIELDS as COLOR_FIELDS
+from ..solver.settings import Health, Numerics, Physics, check_rules
+from .probes import PRESSURE_METHODS, PROBE_KINDS
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python < 3.11
+    import tomli as tomllib
+
+
+# ---- sections -------------------------------------------------------------------------------
+@dataclass
+class Particles:
+    dim: int = spec(kind=int, choices=(2, 3), doc="dimension")
+    l0: float = spec(kind=float, lo=0.0, lo_open=True, units="m", doc="particle spacing")
+
+
+@dataclass
+class Fluid:
+    lo: List[float] = spec(kind="vector", units="m", doc="lower corner of the fluid block")
+    hi: List[float] = spec(kind="vector", units="m", doc="upper corner")
+    velocity: Optional[List[float]] = spec(None, kind="vector", optional=True, units="m/s",
+                                           doc="initial velocity; default at rest")
+
+
+@dataclass
+class Wall:
+    type: str = spec(kind=str, choices=("tank", "box"),
+                     doc="tank: walls around the inner box lo..hi; box: a solid block")
+    lo: List[float] = spec(kind="vector", units="m", doc="lower corner (tank: of the inside)")
+    hi: List[float] = spec(kind="vector", units="m", doc="upper corner")
+    open_top: bool = spec(True, kind=bool, doc="tank only: no lid")
+    wall_layers: int = spec(2, kind=int, lo=1, hi=8, doc="layers of WALL particles (pressure unknowns)")
+    dummy_layers: Optional[int] = spec(None, kind=int, lo=1, hi=8, optional=True,
+                                       doc="layers of DUMMY particles behind them; default ceil(re_nd) - 1")
+
+
+@dataclass
+class Domain:
+    lo: List[float] = spec(kind="vector", units="m", doc="particles leaving lo..hi are removed")
+    hi: List[float] = spec(kind="vector", units="m", doc="upper corner")
+
+
+@dataclass
+class Run:
+    end_time: float = spec(1.0, kind=float, lo=0.0, lo_open=True, units="s", doc="simulated time")
+    output_interval: float = spec(0.01, kind=float, lo=0.0, lo_open=True, units="s", doc="probes.csv row interval")
+    snapshot_interval: float = spec(0.0, kind=float, lo=0.0, units="s", doc="ParaView snapshots; 0: off")
+    checkpoint_interval: float = spec(0.0, kind=float, lo=0.0, units="s", doc="checkpoints; 0: off")
+
+
+@dataclass
+class Probe:
+    name: str = spec(kind=str, doc="column name in probes.csv")
+    kind: str = spec(kind=str, choices=PROBE_KINDS, doc="what it measures (see the probe list)")
+    position: Optional[List[float]] = spec(None, kind="vector", optional=True, units="m", doc="pressure: the point")
+    method: str = spec("nearest_wall", kind=str, choices=PRESSURE_METHODS,
+                       doc="pressure: the nearest wall particle, or the weighted mean within re_nd")
+    x: Optional[List[float]] = spec(None, kind=list, optional=True, units="m",
+                                    doc="water_level: horizontal position")
+    level: str = spec("contiguous", kind=str, choices=("contiguous", "highest"),
+                      doc="water_level: top of the water column connected to the bed, or highest particle")
+    wall: Optional[float] = spec(None, kind=float, optional=True, units="m",
+                                 doc="front: x of the back wall's inner face")
+    reference: Optional[float] = spec(None, kind=float, optional=True, doc="expected value (summary, plots)")
+
+
+@dataclass
+class Camera:
+    position: List[float] = spec(kind="vector3", units="m", doc="eye")
+    lookat: List[float] = spec(kind="vector3", units="m", doc="target")
+    up: List[float] = spec([0.0, 0.0, 1.0], kind="vector3", doc="up direction")
+    fov: float = spec(45.0, kind=float, lo=1.0, hi=170.0, doc="field of view [degrees]")
+
+
+@dataclass
+class Render:
+    frame_interval: float = spec(0.02, kind=float, lo=0.0, units="s", doc="simulated seconds between frames; 0: none")
+    width: int = spec(1280, kind=int, lo=16, hi=8192, doc="frame width [px]")
+    height: int = spec(720, kind=int, lo=16, hi=8192, doc="frame height [px]")
+    color_by: str = spec("pressure", kind=str, choices=COLOR_FIELDS, doc="colour field")
+    range: Optional[List[float]] = spec(None, kind=list, optional=True, doc="[min, max]; default auto")
+    show_dummy: bool = spec(False, kind=bool, doc="draw dummy wall particles")
+    fps: int = spec(30, kind=int, lo=1, hi=240, doc="video frames per second")
+    video: str = spec("mp4", kind=str, choices=("mp4", "gif", "none"), doc="video format")
+    camera: Optional[Camera] = spec(None, kind=Camera, optional=True, doc="3D only")
+
+
+@dataclass
+class Scene:
+    particles: Particles = spec(kind=Particles, doc="dimension and spacing")
+    domain: Domain = spec(kind=Domain, doc="the box particles live in")
+    fluid: List[Fluid] = spec(kind=(list, Fluid), doc="fluid blocks")
+    name: str = spec("", kind=str, doc="output folder renders/<name>/; default: the file name")
+    description: str = spec("", kind=str, doc="free text")
+    physics: Physics = spec(None, kind=Physics, optional=True, doc="material and gravity")
+    wall: List[Wall] = spec([], kind=(list, Wall), doc="tanks and obstacles")
+    numerics: Numerics = spec(None, kind=Numerics, optional=True, doc="the method and its solver")
+    run: Run = spec(None, kind=Run, optional=True, doc="duration and output intervals")
+    probe: List[Probe] = spec([], kind=(list, Probe), doc="measurements written to probes.csv")
+    render: Render = spec(None, kind=Render, optional=True, doc="frames and video")
+    health: Health = spec(None, kind=Health, optional=True, doc="per-step checks and what they do")
+    source_path: str = field(default="", metadata=dict(internal=True))
+
+    def __post_init__(self):
+        for name, cls in (("physics", Physics), ("numerics", Numerics), ("run", Run), ("render", Render),
+                          ("health", Health)):
+            if getattr(self, name) is None:
+                setattr(self, name, cls())
+
+
+# the sections, in the order scenes/README.md documents them (key prefix, section)
+SECTIONS = (("", Scene), ("particles.", Particles), ("domain.", Domain), ("[[fluid]] ", Fluid), ("[[wall]] ", Wall),
+            ("physics.", Physics), ("numerics.", Numerics), ("run.", Run), ("[[probe]] ", Probe),
+            ("render.", Render), ("render.camera.", Camera), ("health.", Health))
+
+
+# ---- validation ----------------------------------------------------------------------------
+class _Checker:
+    """Scene-level checks: messages prefixed with the scene file."""
+
+    def __init__(self, path: str):
+        self.path = path
+
+    def fail(self, key: str, msg: str):
+        raise SceneError(f"{self.path}: {key}: {msg}" if key else f"{self.path}: {msg}")
+
+    def bad(self, key, value, expected):
+        try:
+            options.bad(key, value, expected)
+        except SettingError as exc:
+            raise SceneError(f"{self.path}: {exc}") from None
+
+
+def _check_semantics(s: Scene, c: _Checker):
+    d = s.particles.dim
+    l0 = s.particles.l0
+
+    def vec(val, key, n=d):
+        if val is not None and len(val) != n:
+            c.bad(key, val, f"an array of {n} numbers (dim = {d})")
+
+    def box(lo, hi, key, lattice=True):
+        vec(lo, key + ".lo")
+        vec(hi, key + ".hi")
+        for k in range(d):
+            size = hi[k] - lo[k]
+            if size < l0 * (1 - 1e-9):
+                c.fail(key, f"box lo={lo}, hi={hi} is thinner than one particle spacing l0 = {l0} "
+                            f"along axis {k}")
+            n = size / l0
+            if lattice and abs(n - round(n)) > 1e-6 * max(1.0, n):
+                # a lattice of spacing l0 fills the box exactly only if it is a whole number of l0
+                c.fail(key, f"size {size:.9g} along axis {k} is {n:.6g} particle spacings; it must be "
+                            f"a whole number of l0 (e.g. l0 = {size / max(1, round(n)):.9g}, or adjust lo/hi)")
+
+    vec(s.physics.gravity, "physics.gravity")
+    box(s.domain.lo, s.domain.hi, "domain", lattice=False)
+    if not s.fluid:
+        c.fail("fluid", "at least one [[fluid]] block is required")
+    for i, f in enumerate(s.fluid):
+        box(f.lo, f.hi, f"fluid[{i}]")
+        vec(f.velocity, f"fluid[{i}].velocity")
+    for i, w in enumerate(s.wall):
+        box(w.lo, w.hi, f"wall[{i}]")
+    names = set()
+    for i, p in enumerate(s.probe):
+        key = f"probe[{i}]"
+        if p.name in names:
+            c.bad(key + ".name", p.name, "a name not used by another probe")
+        if p.name in BASE_COLUMNS:
+            c.bad(key + ".name", p.name, "a name other than the probes.csv base columns")
+        names.add(p.name)
+        if p.kind == "pressure" and p.position is None:
+            c.fail(key + ".position", "required for a pressure probe")
+        vec(p.position, key + ".position")
+        if p.kind == "water_level":
+            if p.x is None:
+                c.fail(key + ".x", "required for a water_level probe (horizontal position)")
+            vec(p.x, key + ".x", d - 1)
+        if p.kind == "front" and p.wall is None:
+            c.fail(key + ".wall", "required for a front probe (x of the back wall's inner face)")
+    try:
+        check_rules(d, s.physics.gravity, s.numerics)
+    except SettingError as exc:
+        raise SceneError(f"{c.path}: {exc}") from None
+    r = s.render.range
+    if r is not None and (len(r) != 2 or not r[0] < r[1]):
+        c.bad("render.range", r, "[min, max] with min < max")
+
+
+# ---- loading -------------------------------------------------------------------------------
+def parse_override(text: str) -> Tuple[List[str], Any]:
+    """``numerics.source=pnd`` -> (['numerics', 'source'], 'pnd'); values are TOML literals,
+    bare words are strings."""
+    if "=" not in text:
+        raise SceneError(f"--set {text}: expected KEY.PATH=VALUE")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    if not key:
+        raise SceneError(f"--set {text}: empty key")
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return key.split("."), value
+
+
+def apply_override(raw: dict, path: List[str], value, origin: str):
+    node = raw
+    for depth, part in enumerate(path[:-1]):
+        where = ".".join(path[: depth + 1])
+        if isinstance(node, list):
+            if not part.isdigit() or int(part) >= len(node):
+                raise SceneError(f"--set {'.'.join(path)}: '{where}' needs an index 0..{len(node) - 1}")
+            node = node[int(part)]
+        else:
+            nxt = node.get(part)
+            if nxt is None:
+                nxt = node[part] = {}
+            node = nxt
+        if not isinstance(node, (dict, list)):
+            raise SceneError(f"--set {'.'.join(path)}: '{where}' is not a table")
+    last = path[-1]
+    if isinstance(node, list):
+        if not last.isdigit() or int(last) >= len(node):
+            raise SceneError(f"--set {'.'.join(path)}: index out of range")
+        node[int(last)] = value
+    else:
+        node[last] = value
+
+
+def load_scene(path, overrides=()) -> Scene:
+    """Read, override and validate a scene file; raises :class:`SceneError`."""
+    path = str(path)
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read()
+    except OSError as exc:
+        raise SceneError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise SceneError(f"{path}: not UTF-8 text (byte {exc.start})") from None
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"{path}: TOML syntax error: {exc}") from None
+    for item in overrides:
+        keys, value = parse_override(item)
+        apply_override(raw, keys, value, path)
+    return scene_from_dict(raw, path)
+
+
+def scene_from_dict(raw: dict, path: str = "<scene>") -> Scene:
+    c = _Checker(path)
+    try:
+        scene = options.load_section(Scene, raw, "")
+    except SettingError as exc:
+        raise SceneError(f"{path}: {exc}") from None
+    if not scene.name:
+        scene.name = os.path.splitext(os.path.basename(path))[0]
+    scene.source_path = path
+    _check_semantics(scene, c)
+    return scene
+
+
+def scene_to_dict(scene: Scene) -> dict:
+    """The fully resolved configuration (defaults filled in), for summary.json."""
+    d = dataclasses.asdict(scene)
+    d.pop("source_path", None)
+    return d

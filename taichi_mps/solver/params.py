@@ -1,0 +1,133 @@
+"""Resolved solver parameters, built mechanically from the declarations in
+:mod:`~taichi_mps.solver.settings`.
+
+:class:`SolverParams` is a frozen dataclass with ``dim``, ``l0`` and one field per
+``[physics]`` and ``[numerics]`` setting (named by the setting's ``param`` where it has one:
+``re_nd`` is ``re_nd_ratio`` here, the radius itself being the property ``re_nd``).  Its
+defaults, ranges and rules are the declarations', so a Python caller and a scene file get
+the same checks and the same messages.  Nothing here is written twice.
+"""
+import dataclasses
+import math
+from dataclasses import replace
+
+from ..errors import SettingError
+from ..mps.weights import lattice_constants
+from ..options import check_fields, declared
+from .settings import Numerics, Physics, check_rules
+
+# fluid + wall particles from which ``auto`` picks the two-level preconditioner (the
+# measured crossover lies between 1,698 and 5,888; BENCHMARKS.md entry 8)
+TWOLEVEL_MIN_UNKNOWNS = 3000
+
+_SECTIONS = (Physics, Numerics)
+_PREFIX = {Physics: "physics", Numerics: "numerics"}
+
+
+def _param_fields():
+    out = []
+    for sec in _SECTIONS:
+        for name, f in declared(sec).items():
+            out.append((f.metadata.get("param") or name, object, dataclasses.field(default=f.default)))
+    return out
+
+
+class _Resolved:
+    """Checks, resolved defaults and the derived quantities of :class:`SolverParams`."""
+
+    def __post_init__(self):
+        if self.dim not in (2, 3):
+            raise SettingError("particles.dim", f"particles.dim = {self.dim!r}: expected 2 or 3")
+        if not (isinstance(self.l0, (int, float)) and self.l0 > 0 and math.isfinite(self.l0)):
+            raise SettingError("particles.l0", f"particles.l0 = {self.l0!r}: expected a positive number")
+        check_fields(self, _SECTIONS, _PREFIX.get)
+        check_rules(self.dim, self.gravity, self)
+        if not self.gravity:
+            object.__setattr__(self, "gravity", (0.0,) * (self.dim - 1) + (-9.81,))
+        object.__setattr__(self, "gravity", tuple(float(c) for c in self.gravity))
+        if self.gamma is None:
+            object.__setattr__(self, "gamma", 0.2 if self.source == "pnd" else 0.05)
+
+    @classmethod
+    def from_sections(cls, dim, l0, physics: Physics, numerics: Numerics) -> "SolverParams":
+        """The parameters of a scene's [particles], [physics] and [numerics] sections."""
+        kw = {}
+        for sec, obj in ((Physics, physics), (Numerics, numerics)):
+            for name, f in declared(sec).items():
+                kw[f.metadata.get("param") or name] = getattr(obj, name)
+        return cls(dim=dim, l0=l0, **kw)
+
+    def with_(self, **kw) -> "SolverParams":
+        return replace(self, **kw)
+
+    # derived -------------------------------------------------------------------------------
+    @property
+    def re_nd(self) -> float:
+        return self.re_nd_ratio * self.l0
+
+    @property
+    def re_grad(self) -> float:
+        return self.re_grad_ratio * self.l0
+
+    @property
+    def re_lap(self) -> float:
+        return self.re_lap_ratio * self.l0
+
+    @property
+    def re_max(self) -> float:
+        return max(self.re_nd, self.re_grad, self.re_lap)
+
+    @property
+    def skin(self) -> float:
+        return self.skin_ratio * self.l0
+
+    @property
+    def n0_nd(self) -> float:
+        return lattice_constants(self.dim, self.l0, self.re_nd).n0
+
+    @property
+    def n0_grad(self) -> float:
+        return lattice_constants(self.dim, self.l0, self.re_grad).n0
+
+    @property
+    def n0_lap(self) -> float:
+        return lattice_constants(self.dim, self.l0, self.re_lap).n0
+
+    @property
+    def lam_lap(self) -> float:
+        return lattice_constants(self.dim, self.l0, self.re_lap).lam
+
+    @property
+    def surface_count_min(self) -> int:
+        if self.surface_count_ratio <= 0:
+            return 0
+        return int(math.ceil(self.surface_count_ratio * lattice_constants(self.dim, self.l0, self.re_nd).count))
+
+    def resolved_preconditioner(self, device_arch: str, unknowns: int = TWOLEVEL_MIN_UNKNOWNS) -> str:
+        """``auto``: the two-level preconditioner on a CPU backend with stored pair weights
+        and at least ``TWOLEVEL_MIN_UNKNOWNS`` fluid + wall particles (``unknowns``),
+        Jacobi otherwise.
+
+        Measured (BENCHMARKS.md, entry 8): two-level PCG needs ~25 iterations at every size
+        from 584 to 125k particles, Jacobi 37 to 315; the step is 2.2x faster with it at
+        5,888 fluid + wall particles in 2D and 1.1-1.8x in every 3D case, but slower at
+        1,698 (18.5 vs 16.7 ms) and 384 (8.0 vs 4.5 ms), where Jacobi's few cheap
+        iterations beat the coarse solve's fixed cost.  Its coarse factorisation and
+        solves are serial: no use on a GPU."""
+        if self.preconditioner != "auto":
+            return self.preconditioner
+        cpu = device_arch in ("x64", "arm64")
+        return "twolevel" if self.pair_weights and cpu and unknowns >= TWOLEVEL_MIN_UNKNOWNS else "jacobi"
+
+    def tolerance(self, precision: str) -> float:
+        if self.cg_tol is not None:
+            return self.cg_tol
+        return 1e-9 if precision == "f64" else 1e-6
+
+
+SolverParams = dataclasses.make_dataclass(
+    "SolverParams", [("dim", int), ("l0", float)] + _param_fields(), bases=(_Resolved,), frozen=True,
+    namespace={"__module__": __name__})
+SolverParams.__doc__ = """Parameters of the MPS step: ``dim``, ``l0`` and every [physics] and
+[numerics] setting (see :mod:`~taichi_mps.solver.settings` for each one's meaning, default
+and range; ``SolverParams(dim=2, l0=0.01, source="pnd")``)."""

@@ -1,0 +1,123 @@
+"""Every solver setting, declared once: the ``[physics]``, ``[numerics]`` and ``[health]``
+sections of a scene file.
+
+Each field carries its type, default, range or choices and documentation (see
+:func:`taichi_mps.options.spec`).  From these declarations come: the scene checks (with the
+key path in every message), :class:`~taichi_mps.solver.params.SolverParams` (built
+mechanically, field by field), its checks for Python callers, and the settings tables of
+``scenes/README.md``.  Adding a ``[numerics]`` setting is one field here plus its use.
+
+Cross-field rules live in :func:`check_rules`; they raise
+:class:`~taichi_mps.errors.SettingError` naming the key.
+"""
+from dataclasses import dataclass
+from typing import List, Optional
+
+from ..errors import SettingError
+from ..options import spec
+
+SOURCES = ("pnd", "divergence", "mixed")
+GRADIENTS = ("standard", "corrected")
+PRECONDITIONERS = ("auto", "jacobi", "ssor", "twolevel")
+POLICIES = ("stop", "warn")
+
+
+@dataclass
+class Physics:
+    rho: float = spec(1000.0, kind=float, lo=0.0, lo_open=True, units="kg/m^3", doc="density")
+    nu: float = spec(1.0e-6, kind=float, lo=0.0, units="m^2/s", doc="kinematic viscosity")
+    gravity: Optional[List[float]] = spec(None, kind="vector", optional=True, units="m/s^2",
+                                          doc="gravity; default -9.81 on the last axis")
+
+
+@dataclass
+class Numerics:
+    dt: float = spec(1.0e-3, kind=float, lo=0.0, lo_open=True, units="s",
+                     doc="time step, or its maximum with courant > 0")
+    courant: float = spec(0.0, kind=float, lo=0.0, hi=1.0,
+                          doc="adaptive time step: dt <= C l0 / max|u| and C sqrt(l0/|g|); 0: fixed dt")
+    viscous_number: float = spec(0.125, kind=float, lo=0.0, lo_open=True, hi=1.0,
+                                 doc="adaptive time step: dt <= this x l0^2 / nu")
+    re_nd: float = spec(2.1, kind=float, lo=1.0, lo_open=True, hi=6.0, param="re_nd_ratio",
+                        doc="radius of the number density, in l0")
+    re_grad: float = spec(2.1, kind=float, lo=1.0, lo_open=True, hi=6.0, param="re_grad_ratio",
+                          doc="radius of the gradient and divergence, in l0")
+    re_lap: float = spec(3.1, kind=float, lo=1.0, lo_open=True, hi=6.0, param="re_lap_ratio",
+                         doc="radius of the Laplacian, in l0")
+    beta: float = spec(0.97, kind=float, lo=0.0, lo_open=True, hi=1.0,
+                       doc="free surface where n* < beta n0 (Dirichlet p = 0)")
+    surface_count_ratio: float = spec(0.0, kind=float, lo=0.0, hi=1.0,
+                                      doc="also free surface below this fraction of the lattice's "
+                                          "neighbour count; 0: off")
+    source: str = spec("mixed", kind=str, choices=SOURCES,
+                       doc="PPE source: pnd (eq. 21), divergence (eq. 22), mixed (divergence + "
+                           "gamma x pnd, Tanaka & Masunaga 2010)")
+    source_gradient: str = spec("corrected", kind=str, choices=GRADIENTS,
+                                doc="gradient in the source's divergence: standard (eq. 1) or corrected (eq. 17)")
+    pressure_gradient: str = spec("corrected", kind=str, choices=GRADIENTS,
+                                  doc="gradient in the pressure force")
+    gamma: Optional[float] = spec(None, kind=float, lo=0.0, hi=1.0, optional=True,
+                                  doc="relaxation of the pnd term; default 0.2 (pnd) / 0.05 (mixed)")
+    compressibility: float = spec(0.0, kind=float, lo=0.0, hi=1.0,
+                                  doc="alpha of the PPE diagonal term alpha rho/dt^2 p")
+    clamp_negative: bool = spec(True, kind=bool, doc="clamp negative pressure to 0 after the solve")
+    cg_tol: Optional[float] = spec(None, kind=float, lo=0.0, lo_open=True, hi=1.0, optional=True,
+                                   doc="relative residual of the pressure solve; default 1e-9 (f64) / 1e-6 (f32)")
+    cg_max_iter: int = spec(2000, kind=int, lo=1, hi=10**7, doc="iterations per pressure solve")
+    guard: float = spec(1.0e-3, kind=float, lo=0.0, hi=1.0,
+                        doc="det C / (tr C/d)^d below which the corrected gradient (eq. 17) "
+                            "falls back to the standard one (eq. 1)")
+    pair_weights: bool = spec(True, kind=bool,
+                              doc="store PPE weights per pair: ~5x faster CG in 3D, ~2.4 KB/particle")
+    skin: float = spec(0.3, kind=float, lo=0.0, hi=2.0, param="skin_ratio",
+                       doc="Verlet skin of the neighbour list in l0: rebuilt once a particle has moved "
+                           "skin/2 (0: twice every step); results equal a fresh search's up to round-off")
+    preconditioner: str = spec("auto", kind=str, choices=PRECONDITIONERS,
+                               doc="CG preconditioner. twolevel (needs pair_weights): Jacobi + a coarse "
+                                   "correction on the grid cells, ~25 iterations at any size, serial coarse "
+                                   "solve; ssor (needs pair_weights): 2-4x fewer 2D iterations at ~2x the cost "
+                                   "each; auto: twolevel on the CPU with pair_weights from 3,000 fluid + wall "
+                                   "particles (below, Jacobi's few iterations are cheaper), else jacobi")
+    ssor_omega: float = spec(1.7, kind=float, lo=0.0, lo_open=True, hi=2.0, hi_open=True,
+                             doc="SSOR relaxation factor")
+    collision: bool = spec(True, kind=bool,
+                           doc="Koshizuka's collision model (without it a spray particle landing on a wall "
+                               "can penetrate it and blow the step up)")
+    collision_ratio: float = spec(0.5, kind=float, lo=0.0, lo_open=True, hi=1.0,
+                                  doc="collision distance, in l0")
+    restitution: float = spec(0.2, kind=float, lo=0.0, hi=1.0, doc="collision restitution coefficient")
+
+
+@dataclass
+class Health:
+    nonfinite: str = spec("stop", kind=str, choices=POLICIES, doc="NaN/Inf in x, u or p")
+    courant: str = spec("stop", kind=str, choices=POLICIES, doc="Courant number above courant_limit")
+    courant_limit: float = spec(1.0, kind=float, lo=0.0, lo_open=True, doc="max |u| dt / l0")
+    move: str = spec("stop", kind=str, choices=POLICIES, doc="a displacement above max_move")
+    max_move: float = spec(1.0, kind=float, lo=0.0, lo_open=True, doc="largest displacement per step, in l0")
+    cg: str = spec("stop", kind=str, choices=POLICIES, doc="cg_failures unconverged solves in a row")
+    cg_failures: int = spec(5, kind=int, lo=1, doc="consecutive unconverged solves")
+    lost: str = spec("stop", kind=str, choices=POLICIES, doc="more than lost_fraction of the fluid lost")
+    lost_fraction: float = spec(0.01, kind=float, lo=0.0, hi=1.0, doc="of the initial fluid")
+    retries: int = spec(4, kind=int, lo=0, hi=20, doc="dt halvings per step with adaptive dt")
+    min_dt_ratio: float = spec(1e-3, kind=float, lo=0.0, hi=1.0,
+                               doc="adaptive dt below this fraction of numerics.dt: blown up (stops)")
+
+
+def check_rules(dim, physics_gravity, numerics):
+    """The combinations the declarations alone cannot express.
+
+    ``numerics`` is anything with the [numerics] attributes (a :class:`Numerics` or the
+    solver parameters, through the ``param`` names)."""
+    def get(name):
+        f = Numerics.__dataclass_fields__[name]
+        return getattr(numerics, f.metadata.get("param") or name)
+
+    if physics_gravity is not None and len(physics_gravity) and len(physics_gravity) != dim:
+        raise SettingError("physics.gravity", f"physics.gravity = {list(physics_gravity)!r}: expected an "
+                                              f"array of {dim} numbers (dim = {dim})")
+    pre = get("preconditioner")
+    if pre in ("ssor", "twolevel") and not get("pair_weights"):
+        raise SettingError("numerics.preconditioner",
+                           f'numerics.preconditioner = "{pre}" needs numerics.pair_weights = true '
+                           f'(it reads the stored pair weights); use "jacobi" or "auto" without them')
