@@ -39,11 +39,11 @@ def _cache_dir() -> str:
     return path
 
 
-def init(arch: str = "cpu", precision: str = "f64", **ti_kwargs) -> dict:
+def init(arch: str = "cpu", precision: str = "f64", quiet: bool = False, **ti_kwargs) -> dict:
     """Initialise Taichi for taichi_mps.
 
     ``arch`` is one of ``cpu, cuda, vulkan, metal, gpu``; ``precision`` ``f32`` or ``f64``.
-    Extra keyword arguments go to ``ti.init``.  A second call with the same arch and
+    ``quiet`` silences Taichi's start-up line.  Extra keyword arguments go to ``ti.init``.  A second call with the same arch and
     precision is a no-op; a call with different ones raises :class:`BackendError`, because
     a new ``ti.init`` would silently invalidate every field of every live simulation.
     Returns a dict describing the backend.
@@ -80,7 +80,15 @@ def init(arch: str = "cpu", precision: str = "f64", **ti_kwargs) -> dict:
         log_level=ti.WARN,
     )
     kwargs.update(ti_kwargs)
-    ti.init(**kwargs)
+    if quiet:
+        # ti.init prints "[Taichi] Starting on arch=..." with a plain print
+        import contextlib
+        import io
+
+        with contextlib.redirect_stdout(io.StringIO()):
+            ti.init(**kwargs)
+    else:
+        ti.init(**kwargs)
     actual = ti.lang.impl.current_cfg().arch
     _current = {
         "arch": arch,

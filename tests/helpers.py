@@ -46,6 +46,47 @@ def make_sim(case):
 
 ROOT = Path(__file__).resolve().parent.parent
 
+# a tiny 2D tank scene (6 x 6 fluid particles) for CLI and fault tests; RUN is its [run] table
+TINY_HEAD = """
+name = "tiny"
+[particles]
+dim = 2
+l0 = 0.05
+[domain]
+lo = [-0.5, -0.5]
+hi = [0.8, 1.5]
+[[fluid]]
+lo = [0.0, 0.0]
+hi = [0.3, 0.3]
+[[wall]]
+type = "tank"
+lo = [0.0, 0.0]
+hi = [0.3, 0.4]
+[numerics]
+dt = 2e-3
+[render]
+frame_interval = 0.0
+"""
+RUN = """
+[run]
+end_time = 0.1
+output_interval = 0.01
+"""
+TINY = TINY_HEAD + RUN
+
+
+def tiny(tmp_path, extra="", name="tiny.toml", run=RUN):
+    """Write the tiny scene (with ``extra`` TOML appended) to ``tmp_path/name``."""
+    p = Path(tmp_path) / name
+    p.write_text(TINY_HEAD + run + extra)
+    return p
+
+
+def summary(out):
+    import json
+
+    return json.loads((Path(out) / "summary.json").read_text())
+
 
 def cli(*args, cwd=None, timeout=600, env_extra=None):
     """``python -m taichi_mps ARGS`` in a subprocess, with this checkout first on the path."""

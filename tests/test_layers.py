@@ -2,12 +2,10 @@
 package shipped (scenes included), the settings declared once."""
 import ast
 import dataclasses
-import importlib
 import os
 import subprocess
 import sys
 import zipfile
-from pathlib import Path
 
 import pytest
 from helpers import ROOT
@@ -16,7 +14,8 @@ PKG = ROOT / "taichi_mps"
 
 # bottom to top: a module may import its own layer and the layers below it, never above
 LAYERS = [
-    ("core", ("taichi_mps.backend", "taichi_mps.errors", "taichi_mps.options", "taichi_mps.state")),
+    ("core", ("taichi_mps.backend", "taichi_mps.errors", "taichi_mps.options", "taichi_mps.state",
+              "taichi_mps._version")),
     ("mps", ("taichi_mps.mps",)),
     ("search", ("taichi_mps.search",)),
     ("linalg", ("taichi_mps.linalg",)),

@@ -185,3 +185,73 @@ def test_twolevel_grows_its_band_storage(f64):
     assert info.solve.converged
     assert sim.coarse is not small and sim.coarse.band_entries > 8
     assert sim.coarse.nc[None] > 1 and sim.coarse.bw[None] >= 1
+
+
+def _coarse_matrix(sim):
+    """E = L L^T from the two-level band after a solve (its Cholesky factor)."""
+    c = sim.coarse
+    n, bw = int(c.nc[None]), int(c.bw[None])
+    band = c.band.to_numpy()[: n * (bw + 1)].reshape(n, bw + 1)
+    L = np.zeros((n, n))
+    for r in range(n):
+        for col in range(max(0, r - bw), r + 1):
+            L[r, col] = band[r, col - r + bw]
+    return L @ L.T
+
+
+@pytest.mark.parametrize("boxes", [1, 2], ids=["closed_box", "two_pockets"])
+def test_twolevel_on_pinned_systems(boxes, f64):
+    """Issue 16, defect 10: after pinning, the coarse matrix is Z^T A Z of the rows as they
+    are (no stale entry of the pinned row), and the solve matches a dense one."""
+    l0 = 0.05
+    parts = []
+    for x0 in [0.0, 1.0][:boxes]:
+        parts.append(builder.fluid_box([x0, 0], [x0 + 0.3, 0.3], l0))
+        parts.append(builder.tank([x0, 0], [x0 + 0.3, 0.3], l0, open_top=False))
+    x, kind = builder.combine(*parts)
+    p = SolverParams(dim=2, l0=l0, source="pnd", preconditioner="twolevel", cg_tol=1e-13)
+    sim = Simulation(x, kind, p, [-0.3, -0.3], [1.6, 0.6])
+    dt = 1e-3
+    sim.rebuild_neighbours()
+    sim.kernels.number_density()
+    sim.ppe.mark_rows(dt)
+    assert sim.ppe.anchor() == boxes
+    sim.ppe.source(dt, "pnd", False, p.gamma)
+    info = sim.pcg.solve(sim.ppe, sim.state.p, sim.ppe.rhs, 1e-13, 5000)
+    assert info.converged
+    A_full, active_full, _ = assemble(x, kind, p, dt)
+    active = sim.ppe.active.to_numpy().astype(bool)
+    pinned = np.flatnonzero(active_full & ~active)
+    assert len(pinned) == boxes
+    keep = [k for k, i in enumerate(np.flatnonzero(active_full)) if active[i]]
+    A = A_full[np.ix_(keep, keep)]
+    rows = np.flatnonzero(active)
+    cell_of = sim.grid.cell_of.to_numpy()
+    cmap = sim.coarse.cmap.to_numpy()
+    Z = np.zeros((len(rows), int(sim.coarse.nc[None])))
+    Z[np.arange(len(rows)), cmap[cell_of[rows]]] = 1.0
+    E = Z.T @ A @ Z
+    assert np.allclose(_coarse_matrix(sim), E, rtol=1e-10, atol=1e-10 * np.abs(E).max())
+    rhs = sim.ppe.rhs.to_numpy()
+    ref = np.linalg.solve(A, rhs[rows])
+    got = sim.state.p.to_numpy()[rows]
+    assert np.abs(got - ref).max() <= 1e-8 * np.abs(ref).max()
+
+
+def test_convergence_is_declared_on_the_true_residual(precision):
+    """Issue 16, defect 10: the reported residual is |b - A x| / |b| recomputed after the
+    solve, and 'converged' means it meets the tolerance (in f32 the recursive one drifts)."""
+    x, kind, p, lo, hi = tank_2d(l0=0.02, source="pnd")
+    sim = Simulation(x, kind, p.with_(preconditioner="jacobi"), lo, hi)
+    dt = 1e-3
+    sim.step(dt)
+    tol = 1e-5 if precision == "f32" else 1e-10
+    sim.state.p.fill(0)
+    info = sim.pcg.solve(sim.ppe, sim.state.p, sim.ppe.rhs, tol, 5000)
+    A, active, _ = assemble(sim.state.x.to_numpy().astype(np.float64), kind, p, dt)
+    b = sim.ppe.rhs.to_numpy().astype(np.float64)[active]
+    xs = sim.state.p.to_numpy().astype(np.float64)[active]
+    if np.array_equal(sim.ppe.active.to_numpy().astype(bool), active):
+        true = np.linalg.norm(b - A @ xs) / np.linalg.norm(b)
+        assert info.residual == pytest.approx(true, rel=0.05, abs=tol * 0.05)
+    assert info.converged and info.residual <= tol

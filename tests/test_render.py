@@ -121,4 +121,4 @@ def test_run_with_frames_video_render_and_plot(tmp_path):
     res = cli("plot", str(out))
     assert res.returncode == 0, res.stderr
     probes = json.loads((out / "summary.json").read_text())["probes"]
-    assert sorted(os.listdir(out / "plots")) == sorted(f"{p}.png" for p in probes)
+    assert sorted(os.listdir(out / "plots")) == sorted([f"{p}.png" for p in probes] + ["diagnostics.png"])

@@ -11,42 +11,7 @@ import pytest
 
 from taichi_mps.io import checkpoint, probes_csv
 
-from helpers import ROOT, cli
-
-TINY = """
-name = "tiny"
-[particles]
-dim = 2
-l0 = 0.05
-[domain]
-lo = [-0.5, -0.5]
-hi = [0.8, 1.5]
-[[fluid]]
-lo = [0.0, 0.0]
-hi = [0.3, 0.3]
-[[wall]]
-type = "tank"
-lo = [0.0, 0.0]
-hi = [0.3, 0.4]
-[numerics]
-dt = 2e-3
-[run]
-end_time = 0.1
-output_interval = 0.01
-[render]
-frame_interval = 0.0
-"""
-
-
-def tiny(tmp_path, extra="", name="tiny.toml"):
-    p = tmp_path / name
-    p.write_text(TINY + extra)
-    return p
-
-
-def summary(out):
-    return json.loads((out / "summary.json").read_text())
-
+from helpers import ROOT, TINY, cli, summary, tiny
 
 def test_absurd_dt_stops_with_status_3_and_a_readable_checkpoint(tmp_path):
     out = tmp_path / "o"
@@ -75,7 +40,7 @@ def test_warn_policy_keeps_running(tmp_path):
               "--set", "health.cg=warn", "--no-render", "--end-time", "0.02")
     assert res.returncode == 0, res.stderr
     s = summary(out)
-    assert s["status"] == "completed" and s["unconverged_solves"] == 10
+    assert s["status"] == "completed_with_warnings" and s["unconverged_solves"] == 10
     assert len(s["warnings"]) == 1 and "did not converge" in s["warnings"][0]
 
 

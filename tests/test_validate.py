@@ -37,7 +37,7 @@ def test_corrected_gradient_converges_and_standard_does_not(f64):
     ("2D", "hydrostatic_2d", [], 0.5, 1.0),
     ("3D", "hydrostatic_3d", ["particles.l0=1.0", "numerics.dt=0.02"], 15.0, 4.0),
 ])
-def test_default_method_is_hydrostatic(tmp_path, f64, label, scene, over, depth, until):
+def test_mixed_corrected_method_is_hydrostatic(tmp_path, f64, label, scene, over, depth, until):
     sc, cols, summ = hydrostatic.run_case(scene, over + [f"run.end_time={until}"] + hydrostatic.CASES["case 4"],
                                           str(tmp_path), run_quiet)
     st = hydrostatic.statistics(sc, cols, depth)
@@ -69,11 +69,12 @@ def test_vendored_lobovsky_data_match_the_shared_files():
 
 
 def test_lobovsky_targets_shipped_method(tmp_path, f64):
-    """The shipped Lobovsky scene's method (pnd source, corrected force) at l0 = 10 mm: gauge
-    levels within 0.1 RMS of h/H before the reflection returns, sensor-1 impact within 5%."""
+    """The default method (pnd source, standard force; the shipped scene runs it) at l0 = 10
+    mm: completed without warnings (so no energy gain), gauge levels within 0.1 RMS of h/H
+    before the reflection returns, sensor-1 impact within 5%."""
     from taichi_mps.validate import lobovsky
 
-    rep, res = lobovsky.run(str(tmp_path), run_quiet, quick=True, plots=False, cases=["case 1c"])
+    rep, res = lobovsky.run(str(tmp_path), run_quiet, quick=True, plots=False, cases=["case 1"])
     (m,) = res.values()
     assert m["status"] == "completed"
     assert max(m["rms"].values()) < 0.1, m["rms"]
@@ -87,3 +88,21 @@ def test_full_lobovsky_report(tmp_path, f64):
     rep, res = lobovsky.run(str(tmp_path), run_quiet, quick=False, plots=False)
     for (l0, case), m in res.items():
         assert max(m["rms"].values()) < 0.1 and abs(m["impact_error"]) < 0.05, (l0, case, m["rms"], m["impact"])
+        if "default" in case:  # the other cases are there to be compared, some diverge
+            assert m["status"] == "completed", (l0, case, m["status"])
+
+
+@pytest.mark.slow
+def test_default_row_of_the_matrix(tmp_path, f64):
+    """dam_break_2d as shipped (3 s): completed, no warning, E - E0 <= +1% of the releasable
+    energy at every output, speed <= 2.5 sqrt(2 g H), fluid lost <= 0.5% (README, Energy budget)."""
+    from taichi_mps.io import probes_csv
+    from taichi_mps.scene.catalog import resolve_scene
+    from taichi_mps.scene.schema import load_scene
+
+    scene = load_scene(resolve_scene("dam_break_2d"), ["render.frame_interval=0.0"])
+    s = run_quiet(scene, str(tmp_path / "o"))
+    cols = probes_csv.read(str(tmp_path / "o" / "probes.csv"))
+    assert s["status"] == "completed" and cols["t"][-1] == pytest.approx(3.0)
+    assert max(cols["energy_growth"]) <= 0.01 and max(cols["speed_ratio"]) <= 2.5
+    assert s["removed_particles"] <= 0.005 * s["particles"]["fluid"]

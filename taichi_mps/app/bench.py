@@ -11,6 +11,7 @@ steps, synchronising the device after every phase to attribute time.  Cases:
   shipped SPHERIC test 2 scene) at l0 = 0.05, 0.025 (CPU) and 0.0125, 0.01 (GPU sizes).
   These use the project's default method.
 """
+import argparse
 import os
 import platform
 import resource
@@ -167,8 +168,8 @@ def main(argv):
     backend_args(p)
     p.add_argument("--case", action="append", default=None, metavar="NAME[:L0]",
                    help="case name, optionally with l0 (repeatable; default: the 2D cases)")
-    p.add_argument("--steps", type=int, default=100)
-    p.add_argument("--warmup", type=int, default=10)
+    p.add_argument("--steps", type=_count(1), default=100)
+    p.add_argument("--warmup", type=_count(0), default=10)
     p.add_argument("--json", metavar="FILE")
     p.add_argument("--preconditioner", choices=PRECONDITIONERS, default=None,
                    help="CG preconditioner (default: each case's, i.e. auto)")
@@ -199,12 +200,30 @@ def main(argv):
     return 0
 
 
+def _count(least):
+    def parse(text):
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer")
+        if v < least:
+            raise argparse.ArgumentTypeError(f"{text!r}: expected an integer >= {least}")
+        return v
+    return parse
+
+
 def select(specs):
     if not specs:
         return [c for c in CASES if c.name == "mpsbasic_2d"]
     out = []
     for s in specs:
         name, _, l0 = s.partition(":")
+        if l0:
+            try:
+                if not float(l0) > 0:
+                    raise ValueError
+            except ValueError:
+                raise UsageError(f"--case {s}: l0 = {l0!r} is not a positive number") from None
         hits = [c for c in CASES if c.name == name and (not l0 or abs(c.l0 - float(l0)) < 1e-12)]
         if not hits and name in {c.name for c in CASES} and l0:
             hits = [Case(name, float(l0), mpsbasic(float(l0), 1e-3 * float(l0) / 0.025)

@@ -1,12 +1,18 @@
 """Command line: ``python -m taichi_mps [SCENE] [options]`` runs a scene.
 
-Subcommands: ``run`` (the default), ``render``, ``plot``, ``bench``, ``validate``.  Every
-expected failure is a :class:`~taichi_mps.errors.InputError`, caught here once: one
-message, exit status 2, never a traceback.  Exit status: 0 completed, 2 bad input, 3 the
-run diverged, 130 interrupted (Ctrl-C).
+Subcommands: ``run`` (the default), ``render``, ``plot``, ``bench``, ``validate``.  One
+handler, :func:`main`, turns every failure into a one-paragraph message, never a raw
+traceback.  Exit status: 0 completed; 2 bad input (scene, arguments, files, existing
+output, checkpoint, memory: :class:`~taichi_mps.errors.InputError` and filesystem
+errors); 3 the run diverged or could not write its outputs; 130 / 143 / 129 stopped by
+SIGINT (Ctrl-C) / SIGTERM / SIGHUP; 1 an internal error (the message gives the path of
+the full traceback).
 """
 import os
+import signal
 import sys
+import tempfile
+import traceback
 
 from ..errors import InputError
 from ..scene.catalog import DEFAULT_SCENE, resolve_scene
@@ -31,9 +37,31 @@ def run_parser():
     p.add_argument("--checkpoint-every", type=non_negative, metavar="DT",
                    help="simulated seconds between checkpoints")
     p.add_argument("--resume", metavar="DIR_OR_FILE", help="continue from a run folder's latest checkpoint")
+    p.add_argument("--resume-anyway", action="store_true",
+                   help="resume even if the scene or options differ from the checkpoint's (recorded in summary.json)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing run in the output folder")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     return p
+
+
+class Interrupted(Exception):
+    """A stop signal before the run loop took over the signals."""
+
+    def __init__(self, signum):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+class Crash(Exception):
+    """An unexpected failure whose traceback was written to ``path``."""
+
+    def __init__(self, exc, path):
+        super().__init__(f"{type(exc).__name__}: {exc}")
+        self.path = path
+
+
+def _raise_interrupted(signum, frame):
+    raise Interrupted(signum)
 
 
 def cmd_run(argv):
@@ -41,7 +69,7 @@ def cmd_run(argv):
     from .. import backend
     from ..render import make_renderer
     from ..scene.schema import load_scene
-    from .runner import STATUS_EXIT, Runner
+    from .runner import Runner
 
     path = resolve_scene(args.scene)
     scene = load_scene(path, args.overrides)
@@ -50,18 +78,35 @@ def cmd_run(argv):
     out = args.out or os.path.join("renders", scene.name)
     if args.resume and not args.out and os.path.isdir(args.resume):
         out = args.resume
-    backend.init(arch=args.arch, precision=args.precision)
-    runner = Runner(scene, out, resume=args.resume, overwrite=args.overwrite,
-                    quiet=args.quiet, frame_every=args.frame_every, checkpoint_every=args.checkpoint_every)
-    if not args.no_render:
-        if args.frame_every is not None:
-            scene.render.frame_interval = args.frame_every
-        runner.renderer = make_renderer(scene, out, args.renderer, runner.sim.state.capacity)
-    summary = runner.execute()
+    if args.frame_every is not None:
+        scene.render.frame_interval = args.frame_every
+    backend.init(arch=args.arch, precision=args.precision, quiet=args.quiet)
+    factory = None if args.no_render else (lambda cap: make_renderer(scene, out, args.renderer, cap))
+    runner = Runner(scene, out, renderer_factory=factory, resume=args.resume, resume_anyway=args.resume_anyway,
+                    overwrite=args.overwrite, quiet=args.quiet, frame_every=args.frame_every,
+                    checkpoint_every=args.checkpoint_every)
+    try:
+        summary = runner.execute()
+    except Exception as exc:
+        raise Crash(exc, _write_traceback(out)) from None
     _auto_plot(out, args.quiet)
-    if not args.quiet or summary["status"] != "completed":
+    if not args.quiet or summary["status"] not in ("completed",):
         _report(summary, out)
-    return STATUS_EXIT.get(summary["status"], 1)
+    return summary["exit_status"]
+
+
+def _write_traceback(folder):
+    """The current exception's traceback, written into ``folder`` (or a temporary file)."""
+    text = traceback.format_exc()
+    for where in ([folder] if folder and os.path.isdir(folder) else []) + [tempfile.gettempdir()]:
+        try:
+            path = os.path.join(where, f"traceback-{os.getpid()}.txt")
+            with open(path, "w") as fh:
+                fh.write(text)
+            return path
+        except OSError:
+            continue
+    return None
 
 
 def _auto_plot(out, quiet):
@@ -82,37 +127,94 @@ def _report(summary, out):
             f"CG {s['cg_iterations']['mean']:.1f} it/step (max {s['cg_iterations']['max']}), "
             f"{s['removed_particles']} removed; outputs in {out}")
     print(line, file=sys.stderr)
+    e = s.get("energy") or {}
+    if e.get("max_growth") is not None:
+        print(f"energy: E - E0 peaked at {100 * e['max_growth']:+.2f}% of the releasable energy "
+              f"(t = {e['t_max_growth']:.3g} s); fastest particle {e['max_speed_ratio']:.2f} sqrt(2 g H)",
+              file=sys.stderr)
+    if s["warnings"]:
+        print(f"{len(s['warnings'])} warning(s), also in summary.json:", file=sys.stderr)
+        for w in s["warnings"]:
+            print(f"  - {w}", file=sys.stderr)
     if s["status"] == "diverged":
         print(f"\nThe run diverged: {s['reason']}.\nEverything up to the last good state is saved in "
               f"{out} (probes.csv, summary.json, frames and video so far); the last good checkpoint is "
               f"{s.get('last_checkpoint')}.", file=sys.stderr)
+    if s["status"] == "failed":
+        print(f"\nThe run failed: {s['reason']}.", file=sys.stderr)
     if s["status"] == "interrupted":
-        print(f"resume with: python -m taichi_mps {s['scene_file']} --resume {out}", file=sys.stderr)
+        print(f"{s['reason']}; resume with: python -m taichi_mps {s['scene_file']} --resume {out}",
+              file=sys.stderr)
 
 
 def main(argv=None):
+    """Run the command line; returns the exit status (never raises, never prints a raw
+    traceback)."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    old = {}
+    if threading_main():
+        for name in ("SIGTERM", "SIGHUP"):
+            if hasattr(signal, name):
+                old[name] = signal.signal(getattr(signal, name), _raise_interrupted)
     try:
-        if argv and argv[0] in SUBCOMMANDS:
-            cmd, rest = argv[0], argv[1:]
-        else:
-            cmd, rest = "run", argv
-        if cmd == "run":
-            return cmd_run(rest)
-        if cmd == "bench":
-            from . import bench
-
-            return bench.main(rest)
-        if cmd == "validate":
-            from . import validate_cmd
-
-            return validate_cmd.main(rest)
-        from .render_cmd import COMMANDS
-
-        return COMMANDS[cmd](rest)
+        return _dispatch(argv)
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:
+        where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
+        print(f"error: cannot access{where}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return _exit_now("interrupted before the run started; nothing was written", 128 + signal.SIGINT)
+    except Interrupted as exc:
+        return _exit_now(f"stopped by {exc} before the run started; nothing was written", 128 + exc.signum)
+    except Crash as exc:
+        print(f"error: internal failure ({exc}); the full traceback is in {exc.path}; please report it",
+              file=sys.stderr)
+        return 1
+    except Exception as exc:  # a bug: say so in one paragraph, keep the traceback in a file
+        path = _write_traceback(None)
+        print(f"error: internal failure ({type(exc).__name__}: {exc}); the full traceback is in {path}; "
+              f"please report it", file=sys.stderr)
+        return 1
+    finally:
+        for name, h in old.items():
+            signal.signal(getattr(signal, name), h)
+
+
+def _exit_now(message, code):
+    """Leave at once: an interrupt during imports or Taichi's start-up can leave a half-made
+    runtime whose shutdown hooks would be interrupted again (and exit by the signal)."""
+    print(message, file=sys.stderr, flush=True)
+    sys.stdout.flush()
+    os._exit(code)
+
+
+def threading_main():
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
+
+
+def _dispatch(argv):
+    if argv and argv[0] in SUBCOMMANDS:
+        cmd, rest = argv[0], argv[1:]
+    else:
+        cmd, rest = "run", argv
+    if cmd == "run":
+        return cmd_run(rest)
+    if cmd == "bench":
+        from . import bench
+
+        return bench.main(rest)
+    if cmd == "validate":
+        from . import validate_cmd
+
+        return validate_cmd.main(rest)
+    from .render_cmd import COMMANDS
+
+    return COMMANDS[cmd](rest)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -14,6 +14,7 @@ from .. import backend
 from ..io import checkpoint as ckpt
 from ..io import probes_csv
 from ..io.vtk import read_pvd, write_pvd, write_vtp
+from ..scene.energy import EnergyBudget
 from ..scene.probes import make_probes
 from ..scene.schema import scene_to_dict
 from ..state import FLUID, Kind
@@ -44,7 +45,10 @@ class Schedule:
 class Outputs:
     """probes.csv, ParaView snapshots, frames and checkpoints of one run in ``rundir``."""
 
-    def __init__(self, scene, rundir, sim, x0, kind0, renderer=None, frame_every=None, checkpoint_every=None):
+    def __init__(self, scene, rundir, sim, x0, kind0, renderer=None, frame_every=None, checkpoint_every=None,
+                 v0=None, on_row=None):
+        """``on_row(diagnostics)``, if given, sees the energy budget and quality figures of
+        every probes.csv row (the health policy's output checks)."""
         self.scene = scene
         self.dir = rundir
         self.sim = sim
@@ -52,6 +56,11 @@ class Outputs:
         self.frame_every = scene.render.frame_interval if frame_every is None else frame_every
         self.checkpoint_every = scene.run.checkpoint_interval if checkpoint_every is None else checkpoint_every
         self.probes = make_probes(scene, x0, kind0)
+        self.budget = EnergyBudget(scene, x0, kind0, v0)
+        self.on_row = on_row
+        self.energy = {"E0": self.budget.e0, "released": self.budget.released,
+                       "speed_scale": self.budget.speed_scale, "max_growth": None, "t_max_growth": None,
+                       "max_change": None, "max_speed_ratio": None, "t_max_speed_ratio": None}
         self.table = probes_csv.ProbeTable(rundir.join("probes.csv"), [p.name for p in self.probes])
         self.snapshots = []
         self.frames = 0
@@ -66,6 +75,10 @@ class Outputs:
             keep = [i for i, t in enumerate(rows["t"]) if t <= time + 1e-12]
             self.table.extend_from([[rows[c][i] if c in rows else float("nan") for c in self.table.columns]
                                     for i in keep])
+            for i in keep:  # the budget's extremes over the rows kept
+                if "energy_growth" in rows:
+                    self._track({"growth": rows["energy_growth"][i], "change": rows["E_change"][i],
+                                 "speed_ratio": rows["speed_ratio"][i]}, rows["t"][i])
         pvd = self.dir.join("particles", "particles.pvd")
         if os.path.exists(pvd):
             self.snapshots = [(t, os.path.relpath(f, os.path.dirname(pvd)))
@@ -109,9 +122,27 @@ class Outputs:
                "cg_iterations": info.solve.iterations if info else 0,
                "cg_residual": info.solve.residual if info else 0.0,
                "n_fluid": int((snap["kind"] == FLUID).sum()), "n_removed": sim.removed}
+        diag = self.budget.measure(snap)
+        row.update({"E_kinetic": diag["kinetic"], "E_potential": diag["potential"], "E_change": diag["change"],
+                    "energy_growth": diag["growth"], "speed_ratio": diag["speed_ratio"],
+                    "close_fraction": diag["close_fraction"], "surface_fraction": diag["surface_fraction"],
+                    "spray_fraction": diag["spray_fraction"]})
         for p in self.probes:
             row[p.name] = p(snap)
         self.table.add(row)
+        self._track(diag, sim.time)
+        if self.on_row is not None:
+            self.on_row(diag)
+
+    def _track(self, diag, t):
+        e = self.energy
+        if diag["growth"] == diag["growth"] and (e["max_growth"] is None or diag["growth"] > e["max_growth"]):
+            e["max_growth"], e["t_max_growth"] = diag["growth"], t
+        if e["max_change"] is None or diag["change"] > e["max_change"]:
+            e["max_change"] = diag["change"]
+        if diag["speed_ratio"] == diag["speed_ratio"] and (
+                e["max_speed_ratio"] is None or diag["speed_ratio"] > e["max_speed_ratio"]):
+            e["max_speed_ratio"], e["t_max_speed_ratio"] = diag["speed_ratio"], t
 
     def _snapshot(self, snap):
         folder = self.dir.join("particles")
@@ -168,6 +199,8 @@ def summary(scene, sim, outputs, *, status, reason, counts, wall, rate, cg_max, 
         "frames": outputs.frames,
         "warnings": warnings,
         "probes": {p.name: p.describe() for p in outputs.probes},
+        # the mechanical energy budget over the probes.csv rows (taichi_mps.scene.energy)
+        "energy": outputs.energy,
         "config": scene_to_dict(scene),
         "resumed_from": resumed_from,
     }

@@ -10,7 +10,8 @@ import numpy as np
 
 from .. import backend
 from ..errors import RenderError
-from ..io.vtk import read_pvd, read_vtp
+from ..io.probes_csv import CSVError
+from ..io.vtk import VTKError, read_pvd, read_vtp
 from ..render import RENDERERS, FrameRenderer, tank_boxes
 from ..render.colors import FIELDS as COLOR_FIELDS
 from ..render.plots import PlotsUnavailable, plot_run
@@ -44,9 +45,11 @@ def snapshots(run_dir):
     pvd = os.path.join(run_dir, "particles", "particles.pvd")
     if not os.path.isfile(pvd):
         raise RenderError(f"{run_dir}: no particles/particles.pvd (run with run.snapshot_interval > 0)")
-    for t, path in read_pvd(pvd):
-        d = read_vtp(path)
-        yield t, d
+    try:
+        for t, path in read_pvd(pvd):
+            yield t, read_vtp(path)
+    except VTKError as exc:
+        raise RenderError(str(exc)) from None
 
 
 def _snap_from_vtp(d, dim):
@@ -68,19 +71,37 @@ def cmd_render(argv):
     summ = os.path.join(a.run_dir, "summary.json")
     if not os.path.isfile(summ):
         raise RenderError(f"{a.run_dir}: no summary.json (not a run folder)")
-    with open(summ) as fh:
-        scene = scene_from_dict(json.load(fh)["config"], summ)
+    try:
+        with open(summ) as fh:
+            config = json.load(fh)["config"]
+    except (ValueError, KeyError, TypeError) as exc:
+        raise RenderError(f"{summ}: not a run summary ({type(exc).__name__}: {exc})") from None
+    scene = scene_from_dict(config, summ)
     snaps = list(snapshots(a.run_dir))
     if not snaps:
         raise RenderError(f"{a.run_dir}: the snapshot series is empty")
     backend.init(arch=a.arch, precision=a.precision)
-    shutil.rmtree(os.path.join(a.run_dir, "frames"), ignore_errors=True)
+    # the renderer first (it may fail: no Vulkan); new frames go beside the old ones and
+    # replace them only once they are all written
     fr = FrameRenderer(scene.render, scene.particles.dim, scene.particles.l0, a.run_dir,
                        max(len(d["kind"]) for _, d in snaps), which=a.renderer, title=scene.name,
                        color_by=a.color_by, vrange=a.range, camera=a.camera,
                        video=a.video or scene.render.video, cutaway=tank_boxes(scene))
-    for k, (t, d) in enumerate(snaps):
-        fr.frame(_snap_from_vtp(d, scene.particles.dim), t, k)
+    final = fr.frames_dir
+    fr.frames_dir = final + f".new-{os.getpid()}"
+    shutil.rmtree(fr.frames_dir, ignore_errors=True)
+    try:
+        for k, (t, d) in enumerate(snaps):
+            fr.frame(_snap_from_vtp(d, scene.particles.dim), t, k)
+    except BaseException:
+        shutil.rmtree(fr.frames_dir, ignore_errors=True)
+        raise
+    old = final + f".old-{os.getpid()}"
+    if os.path.isdir(final):
+        os.replace(final, old)
+    os.replace(fr.frames_dir, final)
+    shutil.rmtree(old, ignore_errors=True)
+    fr.frames_dir = final
     out = fr.finish()
     print(f"{len(snaps)} frames ({fr.name}) in {fr.frames_dir}" + (f", video {out}" if out else ""), file=sys.stderr)
     return 0
@@ -92,7 +113,7 @@ def cmd_plot(argv):
     a = p.parse_args(argv)
     try:
         files = plot_run(a.run_dir)
-    except (PlotsUnavailable, FileNotFoundError) as exc:
+    except (PlotsUnavailable, FileNotFoundError, CSVError) as exc:
         raise RenderError(str(exc)) from None
     print(f"{len(files)} plots in {os.path.join(a.run_dir, 'plots')}", file=sys.stderr)
     return 0

@@ -12,6 +12,7 @@ Output folder (``renders/<scene>/`` by default)::
 """
 import os
 import shutil
+import time
 
 from ..errors import RunError
 from ..io import checkpoint as ckpt
@@ -21,8 +22,14 @@ FOLDERS = ("frames", "particles", "checkpoints", "plots")
 
 
 class RunDir:
+    """A run folder.  ``prepare`` is the first thing that touches it, after every check of
+    the new run has passed; with ``overwrite`` the old run is moved aside into a hidden
+    folder, deleted by :meth:`commit` once the new run has written its first outputs, or
+    put back by :meth:`rollback` if the new one fails before that."""
+
     def __init__(self, path: str):
         self.path = path
+        self.aside = None
 
     def join(self, *parts) -> str:
         return os.path.join(self.path, *parts)
@@ -30,26 +37,69 @@ class RunDir:
     def existing(self):
         return [f for f in OUTPUTS + FOLDERS if os.path.exists(self.join(f))]
 
-    def prepare(self, overwrite: bool, resuming: bool):
-        """Refuse to mix two runs in one folder; ``overwrite`` clears the old one first."""
+    def check(self, overwrite: bool, resuming: bool):
+        """Refuse to mix two runs in one folder (nothing is touched)."""
+        if os.path.exists(self.path) and not os.path.isdir(self.path):
+            raise RunError(f"--out {self.path}: exists and is not a folder")
         existing = self.existing()
-        if existing and not resuming:
-            if not overwrite:
-                raise RunError(f"{self.path} already holds a run ({', '.join(existing)}); pass "
-                               f"--overwrite to replace it, --out to write elsewhere, or --resume")
-            for f in existing:
-                path = self.join(f)
-                shutil.rmtree(path) if os.path.isdir(path) else os.unlink(path)
-        os.makedirs(self.path, exist_ok=True)
+        if existing and not resuming and not overwrite:
+            raise RunError(f"{self.path} already holds a run ({', '.join(existing)}); pass "
+                           f"--overwrite to replace it, --out to write elsewhere, or --resume")
+
+    def prepare(self, overwrite: bool, resuming: bool):
+        self.check(overwrite, resuming)
+        try:
+            os.makedirs(self.path, exist_ok=True)
+            existing = self.existing()
+            if existing and not resuming:
+                self.aside = self.join(f".replaced-{os.getpid()}-{int(time.time())}")
+                os.makedirs(self.aside)
+                for f in existing:
+                    os.replace(self.join(f), os.path.join(self.aside, f))
+            probe = self.join(f".write-test-{os.getpid()}")
+            with open(probe, "w"):
+                pass
+            os.unlink(probe)
+        except OSError as exc:
+            self.rollback()
+            raise RunError(f"--out {self.path}: cannot write the output folder: "
+                           f"{exc.strerror or exc}") from None
+
+    def commit(self):
+        """The new run has written its first outputs: the old one goes."""
+        if self.aside is not None:
+            shutil.rmtree(self.aside, ignore_errors=True)
+            self.aside = None
+
+    def rollback(self):
+        """The new run failed before its first outputs: put the old one back."""
+        if self.aside is None:
+            return
+        for f in os.listdir(self.aside):
+            dst = self.join(f)
+            if os.path.isdir(dst):
+                shutil.rmtree(dst, ignore_errors=True)
+            elif os.path.exists(dst):
+                os.unlink(dst)
+            os.replace(os.path.join(self.aside, f), dst)
+        os.rmdir(self.aside)
+        self.aside = None
 
 
-def resolve_resume(resume: str) -> str:
-    """The checkpoint file ``--resume`` names: a file, or a run folder's latest checkpoint."""
-    path = resume
+def find_resume(resume: str, warn=None):
+    """(path, data) of the checkpoint ``--resume`` names: a file, or a run folder's newest
+    checkpoint that loads (newer unreadable ones are skipped with a warning)."""
     if os.path.isdir(resume):
-        path = ckpt.latest(os.path.join(resume, "checkpoints"))
-        if path is None:
+        folder = os.path.join(resume, "checkpoints")
+        if not ckpt.all_in(folder):
             raise RunError(f"--resume {resume}: no checkpoints/checkpoint_*.npz in that folder")
-    if not os.path.isfile(path):
+        path, data = ckpt.latest_valid(folder, warn)
+        if path is None:
+            raise RunError(f"--resume {resume}: none of the checkpoints in {folder} can be read")
+        return path, data
+    if not os.path.isfile(resume):
         raise RunError(f"--resume {resume}: no such checkpoint file")
-    return path
+    try:
+        return resume, ckpt.load(resume)
+    except ckpt.CheckpointError as exc:
+        raise RunError(f"--resume: {exc}") from None

@@ -1,8 +1,10 @@
 """Running a scene: the run loop, on top of the run directory, the outputs and the
 progress display.
 
-Ctrl-C stops after the current step, flushes every output and writes a checkpoint.
+Ctrl-C (SIGINT), SIGTERM and SIGHUP stop after the current step, flush every output and
+write a checkpoint; a run is resumed only from a checkpoint whose fingerprint matches.
 """
+import json
 import os
 import signal
 import sys
@@ -12,49 +14,137 @@ import time as _time
 from .. import backend
 from ..errors import RunError
 from ..io.atomic import write_json
-from ..scene.build import build_particles, count_particles, estimate_bytes, solid_regions, solver_params
-from ..scene.schema import Scene
-from ..solver.health import HealthPolicy
+from ..scene.build import (build_particles, count_particles, estimate_bytes, grid_cells, solid_regions,
+                           solver_params)
+from ..scene.schema import Scene, scene_to_dict
+from ..solver.health import HealthPolicy, likely_fix
 from ..solver.simulation import Simulation
 from ..solver.stepping import TimeStepper
 from ..state import FLUID, Kind
 from .outputs import Outputs, summary
 from .progress import Progress
-from .rundir import RunDir, resolve_resume
+from .rundir import RunDir, find_resume
 
-STATUS_EXIT = {"completed": 0, "diverged": 3, "interrupted": 130}
+STATUS_EXIT = {"completed": 0, "completed_with_warnings": 0, "diverged": 3, "failed": 3, "interrupted": 130}
+# signals that stop a run like Ctrl-C does (finish the step, flush, checkpoint, summary);
+# the exit status is 128 + the signal's number: 130 SIGINT, 143 SIGTERM, 129 SIGHUP
+STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
+
+# the sections that define a trajectory (run, render, probes and health do not)
+_TRAJECTORY = ("particles", "domain", "fluid", "wall", "physics", "numerics")
+
+
+def fingerprint(scene, n_particles) -> dict:
+    """Everything a checkpoint's trajectory depends on, as flat ``key.path: value`` pairs."""
+    from .._version import __version__
+
+    cfg = scene_to_dict(scene)
+    flat = {}
+
+    def walk(prefix, v):
+        if isinstance(v, dict):
+            for k, w in v.items():
+                walk(f"{prefix}.{k}" if prefix else k, w)
+        elif isinstance(v, list) and v and isinstance(v[0], dict):
+            for i, w in enumerate(v):
+                walk(f"{prefix}[{i}]", w)
+        else:
+            flat[prefix] = v
+
+    for k in _TRAJECTORY:
+        walk(k, cfg[k])
+    cur = backend.current()
+    flat.update({"precision": cur["precision"], "arch": cur["arch"], "taichi_mps": __version__,
+                 "particle count": int(n_particles)})
+    return json.loads(json.dumps(flat))
+
+
+def fingerprint_changes(old: dict, new: dict):
+    return [f"{k}: {old.get(k, '(absent)')!r} -> {new.get(k, '(absent)')!r}"
+            for k in sorted(set(old) | set(new)) if old.get(k, "(absent)") != new.get(k, "(absent)")]
 
 
 class Runner:
-    def __init__(self, scene: Scene, out_dir: str, *, renderer=None, resume=None,
-                 overwrite=False, quiet=False, frame_every=None, checkpoint_every=None,
+    def __init__(self, scene: Scene, out_dir: str, *, renderer=None, renderer_factory=None, resume=None,
+                 resume_anyway=False, overwrite=False, quiet=False, frame_every=None, checkpoint_every=None,
                  end_time=None, progress_stream=None):
+        """Every check that can fail before the first step -- settings, parameters,
+        memory, particles, the renderer (``renderer_factory(capacity)``), the checkpoint
+        -- runs before the output folder is touched."""
         self.scene = scene
         self.out = out_dir
         self.dir = RunDir(out_dir)
         self.quiet = quiet
         self.stream = progress_stream or sys.stderr
         self.end_time = end_time if end_time is not None else scene.run.end_time
-        resume_file = resolve_resume(resume) if resume else None
-        self.dir.prepare(overwrite, resume_file is not None)
+        self.dir.check(overwrite, resume is not None)
+        self.warnings = []
+        resume_file, data = find_resume(resume, self._warn) if resume else (None, None)
         self.params = solver_params(scene)
         check_memory(scene, count_particles(scene), self.params)
         x, kind, v = build_particles(scene)
         self.sim = Simulation(x, kind, self.params, scene.domain.lo, scene.domain.hi, v=v,
                               solids=solid_regions(scene))
-        self.policy = HealthPolicy(scene.health, adaptive=self.params.courant > 0,
-                                   n_fluid0=int((kind == FLUID).sum()), dt=self.params.dt)
+        self.fingerprint = fingerprint(scene, len(x))
+        if renderer is None and renderer_factory is not None:
+            renderer = renderer_factory(self.sim.state.capacity)
+        self.resumed_from = None
+        self.resume_changes = []
+        if data is not None:
+            self._load(resume_file, data, resume_anyway)
+        self.policy = None  # made with the outputs (its speed scale is the energy budget's)
         self.counts = {k.name.lower(): int((kind == k).sum()) for k in Kind if k != Kind.REMOVED}
-        self.outputs = Outputs(scene, self.dir, self.sim, x, kind, renderer=renderer,
-                               frame_every=frame_every, checkpoint_every=checkpoint_every)
-        self.warnings = []
-        self.cg_max = 0
-        self.wall_time_before = 0.0
+        self.cg_max = int(data.get("cg_max", 0)) if data is not None else 0
+        self.wall_time_before = float(data.get("wall_time", 0.0)) if data is not None else 0.0
         self.status = "running"
         self.reason = ""
-        self.resumed_from = None
-        if resume_file:
-            self._restore(resume_file)
+        self.signal = None
+        self.dir.prepare(overwrite, resume_file is not None)
+        try:
+            self.outputs = Outputs(scene, self.dir, self.sim, x, kind, renderer=renderer, v0=v,
+                                   frame_every=frame_every, checkpoint_every=checkpoint_every,
+                                   on_row=self._on_row)
+            self.policy = HealthPolicy(scene.health, adaptive=self.params.courant > 0,
+                                       n_fluid0=int((kind == FLUID).sum()), dt=self.params.dt,
+                                       speed_scale=self.outputs.budget.speed_scale)
+            self._row_stop = None
+            if data is not None:
+                self.outputs.restore(self.sim.time, int(data.get("frames", 0)))
+        except BaseException:
+            self.dir.rollback()
+            raise
+
+    def _on_row(self, diag):
+        verdict = self.policy.judge_output(diag, self.sim.time)
+        for w in verdict.warnings:
+            self._warn(f"step {self.sim.steps}, t = {self.sim.time:.6g} s: {w}")
+        if verdict.action == "stop" and self._row_stop is None:
+            self._row_stop = (f"{verdict.reason} (step {self.sim.steps}); likely fix: "
+                              f"{likely_fix(verdict.reason)}")
+
+    def _warn(self, message):
+        self.warnings.append(message)
+        if not self.quiet:
+            print(f"warning: {message}", file=self.stream, flush=True)
+
+    def _load(self, path, data, anyway):
+        stored = data.get("fingerprint")
+        old = json.loads(stored) if isinstance(stored, str) else {}
+        changes = fingerprint_changes(old, self.fingerprint) if old else ["(the checkpoint has no fingerprint: "
+                                                                          "written by an older version)"]
+        if changes and not anyway:
+            listed = "; ".join(changes[:12]) + (f"; and {len(changes) - 12} more" if len(changes) > 12 else "")
+            raise RunError(f"--resume {path}: the checkpoint was written with other settings ({listed}); "
+                           f"resume with the same scene and options, or pass --resume-anyway to continue "
+                           f"with the new ones on purpose")
+        try:
+            self.sim.load_state_dict(data)
+        except ValueError as exc:
+            raise RunError(f"--resume {path}: {exc}") from None
+        if changes:
+            self.resume_changes = changes
+            self._warn(f"resuming {path} with changed settings: {'; '.join(changes)}")
+        self.resumed_from = path
 
     @property
     def renderer(self):
@@ -64,21 +154,9 @@ class Runner:
     def renderer(self, r):
         self.outputs.renderer = r
 
-    def _restore(self, path):
-        from ..io import checkpoint as ckpt
-
-        data = ckpt.load(path)
-        try:
-            self.sim.load_state_dict(data)
-        except ValueError as exc:
-            raise RunError(f"--resume {path}: {exc}") from None
-        self.cg_max = int(data.get("cg_max", 0))
-        self.wall_time_before = float(data.get("wall_time", 0.0))
-        self.outputs.restore(self.sim.time, int(data.get("frames", 0)))
-        self.resumed_from = path
-
     def _extra(self):
-        return {"cg_max": self.cg_max, "wall_time": self.wall_time_before + self._elapsed()}
+        return {"cg_max": self.cg_max, "wall_time": self.wall_time_before + self._elapsed(),
+                "fingerprint": json.dumps(self.fingerprint, sort_keys=True)}
 
     def _elapsed(self):
         return _time.perf_counter() - self._t0
@@ -89,51 +167,96 @@ class Runner:
         self._t0 = _time.perf_counter()
         steps0 = sim.steps
         out.start()
-        stop = {"flag": False}
+        stop = {"signal": None}
 
-        def on_sigint(signum, frame):
-            stop["flag"] = True
+        def on_signal(signum, frame):
+            # a second signal during the final flush lands here too: the flush goes on
+            stop["signal"] = stop["signal"] or signum
 
         main_thread = threading.current_thread() is threading.main_thread()
-        old = signal.signal(signal.SIGINT, on_sigint) if main_thread else None
+        old = {s: signal.signal(s, on_signal) for s in STOP_SIGNALS} if main_thread else {}
         progress = Progress(sim, self.scene.name, self.end_time, sum(self.counts.values()),
                             quiet=self.quiet, stream=self.stream)
         stepper = TimeStepper(sim, self.policy)
         try:
-            out.write_due(self._extra, checkpoints=False)
+            try:
+                out.write_due(self._extra, checkpoints=False)
+            except BaseException:
+                self.dir.rollback()
+                raise
+            self.dir.commit()
             eps = 1e-9 * max(1.0, self.end_time)
-            while sim.time < self.end_time - eps and not stop["flag"]:
-                adv = stepper.advance(self.end_time)
-                for w in adv.warnings:
-                    self.warnings.append(w)
-                    if not self.quiet:
-                        print(f"warning: {w}", file=self.stream, flush=True)
-                if adv.stopped:
-                    if adv.kept:
-                        out.write_due(self._extra, adv.info.dt)
-                    self.status = "diverged"
-                    self.reason = adv.reason
-                    break
-                self.cg_max = max(self.cg_max, adv.info.solve.iterations)
-                out.write_due(self._extra, adv.info.dt)
-                progress.update()
-            if self.status != "diverged":
-                self.status = "interrupted" if stop["flag"] else "completed"
-            if stop["flag"]:
-                self.reason = f"interrupted by the user at t = {sim.time:.6g} s (step {sim.steps})"
-        finally:
-            if old is not None:
-                signal.signal(signal.SIGINT, old)
+            try:
+                while sim.time < self.end_time - eps and stop["signal"] is None:
+                    adv = stepper.advance(self.end_time)
+                    for w in adv.warnings:
+                        self._warn(w)
+                    if adv.stopped:
+                        if adv.kept:
+                            out.write_due(self._extra, adv.info.dt)
+                        self.status = "diverged"
+                        self.reason = adv.reason
+                        break
+                    self.cg_max = max(self.cg_max, adv.info.solve.iterations)
+                    out.write_due(self._extra, adv.info.dt)
+                    progress.update()
+                    if self._row_stop is not None:
+                        self.status = "diverged"
+                        self.reason = self._row_stop
+                        break
+            except OSError as exc:
+                self.status = "failed"
+                self.reason = (f"cannot write the outputs in {self.out} at step {sim.steps} (t = {sim.time:.6g} s): "
+                               f"{exc.strerror or exc}; free space or fix the folder, then --resume from the "
+                               f"last checkpoint")
+            if self.status == "running":
+                self.status = "interrupted" if stop["signal"] is not None else "completed"
+            if self.status == "completed" and self.warnings:
+                self.status = "completed_with_warnings"
+            if stop["signal"] is not None:
+                self.signal = signal.Signals(stop["signal"]).name
+                self.reason = f"stopped by {self.signal} at t = {sim.time:.6g} s (step {sim.steps})"
             progress.close()
-        last = out.checkpoint(self._extra()) if (self.status != "completed" or out.checkpoint_every > 0) else None
-        out.finish()
+            return self._finish(steps0)
+        finally:
+            progress.close()
+            for s, h in old.items():
+                signal.signal(s, h)
+
+    def _finish(self, steps0):
+        sim, out = self.sim, self.outputs
+        last = None
+        try:
+            if self.status not in ("completed", "completed_with_warnings") or out.checkpoint_every > 0:
+                last = out.checkpoint(self._extra())
+            out.finish()
+        except OSError as exc:
+            self.status = "failed"
+            self.reason = (self.reason + "; " if self.reason else "") + \
+                f"the final outputs could not be written: {exc.strerror or exc}"
         summ = summary(self.scene, sim, out, status=self.status, reason=self.reason, counts=self.counts,
                        wall=self.wall_time_before + self._elapsed(),
                        rate=sum(self.counts.values()) * (sim.steps - steps0) / max(self._elapsed(), 1e-9),
                        cg_max=self.cg_max, warnings=self.warnings, resumed_from=self.resumed_from)
         summ["last_checkpoint"] = last
-        write_json(self.dir.join("summary.json"), summ)
+        summ["signal"] = self.signal
+        summ["resumed_with_changes"] = self.resume_changes
+        summ["exit_status"] = exit_status(summ)
+        try:
+            write_json(self.dir.join("summary.json"), summ)
+        except OSError as exc:
+            summ["status"] = "failed"
+            summ["reason"] = (summ["reason"] + "; " if summ["reason"] else "") + \
+                f"summary.json could not be written: {exc.strerror or exc}"
+            summ["exit_status"] = exit_status(summ)
         return summ
+
+
+def exit_status(summ) -> int:
+    """0 completed, 3 diverged or failed, 128 + the signal's number when stopped by one."""
+    if summ["status"] == "interrupted" and summ.get("signal"):
+        return 128 + int(getattr(signal, summ["signal"]))
+    return STATUS_EXIT.get(summ["status"], 1)
 
 
 def run_quiet(scene, out_dir):
@@ -143,12 +266,15 @@ def run_quiet(scene, out_dir):
 
 
 def check_memory(scene, n, params):
-    need = estimate_bytes(n, scene.particles.dim, params.pair_weights, backend.current()["precision"])
+    """Refuse a scene whose particles and neighbour grid will not fit in memory."""
+    cells = grid_cells(scene, params)
+    need = estimate_bytes(n, scene.particles.dim, params.pair_weights, backend.current()["precision"], cells)
     avail = available_memory()
     if avail is not None and need > 0.9 * avail:
-        raise RunError(f"{scene.source_path or scene.name}: {n:,} particles need about {need / 2**30:.1f} GiB "
-                       f"of memory, {avail / 2**30:.1f} GiB is available; use a coarser particles.l0, "
-                       f"a smaller domain, or numerics.pair_weights = false")
+        raise RunError(f"{scene.source_path or scene.name}: {n:,} particles and a neighbour grid of {cells:,} "
+                       f"cells need about {need / 2**30:.1f} GiB of memory, {avail / 2**30:.1f} GiB is "
+                       f"available; use a coarser particles.l0, a smaller [domain], or "
+                       f"numerics.pair_weights = false")
 
 
 def available_memory():

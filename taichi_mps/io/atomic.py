@@ -1,7 +1,8 @@
 """Atomic file writes: write to a temporary name in the same folder, fsync, rename.
 
 A run killed at any moment leaves either the previous complete file or the new complete
-file, never a truncated one.
+file, never a truncated one.  Files get the permissions an ordinary ``open`` would give
+them (0666 less the umask: 0644 by default), not ``mkstemp``'s private 0600.
 """
 import json
 import os
@@ -14,6 +15,7 @@ def write_bytes(path, data: bytes):
     os.makedirs(folder, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=folder)
     try:
+        os.fchmod(fd, 0o666 & ~_umask())
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
@@ -25,6 +27,12 @@ def write_bytes(path, data: bytes):
         except OSError:
             pass
         raise
+
+
+def _umask() -> int:
+    mask = os.umask(0)  # reading the umask means setting it: put it straight back
+    os.umask(mask)
+    return mask
 
 
 def write_text(path, text: str):

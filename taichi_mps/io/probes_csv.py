@@ -5,12 +5,17 @@ import math
 from .atomic import write_text
 
 BASE_COLUMNS = ("t", "step", "dt", "cg_iterations", "cg_residual", "n_fluid", "n_removed")
+# written for every run after the base columns (taichi_mps.scene.energy): the energy budget
+# and particle-quality figures
+DIAGNOSTIC_COLUMNS = ("E_kinetic", "E_potential", "E_change", "energy_growth", "speed_ratio",
+                      "close_fraction", "surface_fraction", "spray_fraction")
+RESERVED = BASE_COLUMNS + DIAGNOSTIC_COLUMNS
 
 
 class ProbeTable:
     def __init__(self, path, probe_names):
         self.path = path
-        self.columns = list(BASE_COLUMNS) + list(probe_names)
+        self.columns = list(BASE_COLUMNS) + list(DIAGNOSTIC_COLUMNS) + list(probe_names)
         self.rows = []
 
     def add(self, row: dict):
@@ -37,12 +42,34 @@ def _fmt(v):
     return "nan" if math.isnan(v) else repr(v)
 
 
+class CSVError(ValueError):
+    """A probes.csv that cannot be read (the message names the file and the line)."""
+
+
+def _value(text):
+    # integer columns (step, counts) stay integers, so a resumed file keeps "5", not "5.0"
+    try:
+        return int(text)
+    except ValueError:
+        return float(text)
+
+
 def read(path):
-    """probes.csv as {column: list of floats} (for tests, plots and resume)."""
+    """probes.csv as {column: list of numbers} (for tests, plots and resume); raises
+    :class:`CSVError` on a malformed row."""
     with open(path) as fh:
         head = fh.readline().strip().split(",")
+        if not head or not head[0]:
+            raise CSVError(f"{path}: empty file (no header)")
         cols = {h: [] for h in head}
-        for line in fh:
-            for h, v in zip(head, line.strip().split(",")):
-                cols[h].append(float(v))
+        for lineno, line in enumerate(fh, start=2):
+            parts = line.strip().split(",")
+            if len(parts) != len(head):
+                raise CSVError(f"{path}, line {lineno}: {len(parts)} values, expected {len(head)}")
+            try:
+                vals = [_value(v) for v in parts]
+            except ValueError:
+                raise CSVError(f"{path}, line {lineno}: not a number in {line.strip()[:80]!r}") from None
+            for h, v in zip(head, vals):
+                cols[h].append(v)
     return cols

@@ -49,17 +49,29 @@ def write_vtp(path, x, fields: dict):
     write_bytes(path, ("\n".join(parts) + "\n").encode("ascii"))
 
 
+class VTKError(ValueError):
+    """A snapshot or collection file that cannot be read (names the file and why)."""
+
+
 def read_vtp(path) -> dict:
-    """Read a file written by :func:`write_vtp`: {"Points": (N,3), name: array, ...}."""
-    root = ET.parse(path).getroot()
-    out = {}
-    for da in root.iter("DataArray"):
-        dtype = {v: k for k, v in _TYPES.items()}[da.get("type")]
-        raw = base64.b64decode(da.text.strip())
-        nbytes = int(np.frombuffer(raw[:8], np.uint64)[0])
-        arr = np.frombuffer(raw[8:8 + nbytes], dtype)
-        ncomp = int(da.get("NumberOfComponents", "1"))
-        out[da.get("Name")] = arr.reshape(-1, ncomp) if ncomp > 1 else arr
+    """Read a file written by :func:`write_vtp`: {"Points": (N,3), name: array, ...};
+    raises :class:`VTKError` on a truncated or foreign file."""
+    try:
+        root = ET.parse(path).getroot()
+        out = {}
+        for da in root.iter("DataArray"):
+            dtype = {v: k for k, v in _TYPES.items()}[da.get("type")]
+            raw = base64.b64decode(da.text.strip())
+            nbytes = int(np.frombuffer(raw[:8], np.uint64)[0])
+            if nbytes > len(raw) - 8 or nbytes % np.dtype(dtype).itemsize:
+                raise ValueError(f"array '{da.get('Name')}' is truncated")
+            arr = np.frombuffer(raw[8:8 + nbytes], dtype)
+            ncomp = int(da.get("NumberOfComponents", "1"))
+            out[da.get("Name")] = arr.reshape(-1, ncomp) if ncomp > 1 else arr
+    except (OSError, ET.ParseError, ValueError, KeyError, TypeError, AttributeError) as exc:
+        raise VTKError(f"{path}: not a readable snapshot ({exc})") from None
+    if "Points" not in out:
+        raise VTKError(f"{path}: not a readable snapshot (no points)")
     return out
 
 
@@ -68,12 +80,17 @@ def write_pvd(path, entries):
     lines = ['<?xml version="1.0"?>',
              '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">', "<Collection>"]
     for t, f in entries:
-        lines.append(f'<DataSet timestep="{t:.9g}" group="" part="0" file="{f}"/>')
+        # repr: the exact float, so a resume compares the very time it wrote
+        lines.append(f'<DataSet timestep="{float(t)!r}" group="" part="0" file="{f}"/>')
     lines += ["</Collection>", "</VTKFile>"]
     write_text(path, "\n".join(lines) + "\n")
 
 
 def read_pvd(path):
-    root = ET.parse(path).getroot()
-    base = os.path.dirname(path)
-    return [(float(d.get("timestep")), os.path.join(base, d.get("file"))) for d in root.iter("DataSet")]
+    """[(time, path of the .vtp)] of a collection; raises :class:`VTKError`."""
+    try:
+        root = ET.parse(path).getroot()
+        base = os.path.dirname(path)
+        return [(float(d.get("timestep")), os.path.join(base, d.get("file"))) for d in root.iter("DataSet")]
+    except (OSError, ET.ParseError, ValueError, TypeError) as exc:
+        raise VTKError(f"{path}: not a readable collection ({exc})") from None

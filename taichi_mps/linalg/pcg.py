@@ -35,6 +35,7 @@ from .. import backend
 from .jacobi import Jacobi
 
 _CHUNK = 256
+MAX_RESTARTS = 3  # restarts from the true residual when the recursive one says converged
 
 
 @dataclass
@@ -218,11 +219,33 @@ class PCG(backend.FieldOwner):
             for i in range(self.capacity):
                 self.d[i] = self.z[i] + self.beta[None] * self.d[i]
 
+    @ti.kernel
+    def _true_residual(self, op: ti.template(), x: ti.template(), b: ti.template()) -> float:
+        """|b - A x|^2 over the active rows, in fixed chunks (deterministic)."""
+        ti.loop_config(serialize=self.serial_matvec)
+        for c in range(self.nchunks):
+            s = 0.0
+            lo, hi = self._chunk(c)
+            for i in range(lo, hi):
+                if op.active[i]:
+                    ri = b[i] - op.apply(x, i)
+                    s += ri * ri
+            self.part_b[c] = s
+        ti.loop_config(serialize=True)
+        for _ in range(1):
+            acc = 0.0
+            for c in range(self.nchunks):
+                acc += self.part_b[c]
+            self.rr[None] = acc
+        return self.rr[None]
+
     def solve(self, op, x, b, tol: float, max_iter: int) -> SolveInfo:
         """Solve ``A x = b`` on ``op.active`` rows, starting from ``x`` (warm start).
 
-        Stops when ``|r| <= tol |b|`` or after ``max_iter`` iterations.  A zero right-hand
-        side gives ``x = 0``.  The preconditioner's ``prepare`` runs first and may raise
+        Stops when the true residual ``|b - A x| <= tol |b|`` or after ``max_iter``
+        iterations: when the recursive residual says converged, one matvec checks the true
+        one (in f32 they part: 1e-6 asked, 1.14e-6 measured), and CG restarts from it if
+        it is still too large.  A zero right-hand side gives ``x = 0``.  The preconditioner's ``prepare`` runs first and may raise
         (the two-level one's :class:`~.twolevel.CoarseStorageShort`, before ``x`` is
         touched): the owner then makes a larger one and a new PCG, and solves again.
         """
@@ -234,7 +257,18 @@ class PCG(backend.FieldOwner):
         if bb == 0.0:
             x.fill(0)
             return SolveInfo(0, 0.0, True)
-        while not self.done[None]:
-            self._iterate(op, x)
-        rr = float(self.rr[None])
-        return SolveInfo(int(self.it[None]), (max(rr, 0.0) / bb) ** 0.5, bool(rr <= float(self.target[None])))
+        total = 0
+        target = float(self.target[None])
+        restarts = 0
+        while True:
+            while not self.done[None]:
+                self._iterate(op, x)
+            total += int(self.it[None])
+            rr = float(self._true_residual(op, x, b))
+            # at most MAX_RESTARTS restarts: past the precision's attainable accuracy more
+            # iterations do not lower the true residual, and the solve is reported unconverged
+            if rr <= target or total >= max_iter or restarts >= MAX_RESTARTS:
+                break
+            restarts += 1
+            self._start(op, x, b, tol, max_iter - total)  # restart from the true residual
+        return SolveInfo(total, (max(rr, 0.0) / bb) ** 0.5, bool(rr <= target))

@@ -177,9 +177,13 @@ class TwoLevel(backend.FieldOwner):
                         self.band[self._base(row, bw) + row] += op.diag[i]
                         k0, k1 = op.pair_entries(i)
                         for k in range(k0, k1):
-                            col = self.cmap[self.grid.cell_of[op.entry_col(k)]]
-                            if col <= row:
-                                self.band[self._base(row, bw) + col] -= op.entry_coupling(k)
+                            j = op.entry_col(k)
+                            # a column made Dirichlet after the entries were stored (a pinned
+                            # row) is no longer in A: E = Z^T A Z of the rows as they are now
+                            if op.active[j]:
+                                col = self.cmap[self.grid.cell_of[j]]
+                                if col <= row:
+                                    self.band[self._base(row, bw) + col] -= op.entry_coupling(k)
             ok = 1
             for row in range(n):
                 base_r = self._base(row, bw)

@@ -75,6 +75,14 @@ def _pgrad_body(p, p_hat, re, corrected):
     return body
 
 
+def _pgrad_sym_body(p, p_hat, re):
+    @ti.func
+    def body(i, j, rij, r, acc: ti.template()):
+        wr = weight(r, re) / (r * r)
+        acc.g += ((p[i] + p[j]) - (p_hat[i] + p_hat[j])) * wr * rij
+    return body
+
+
 # ---- operators ---------------------------------------------------------------------------
 @ti.func
 def number_density(nb: ti.template(), i, re, mask: ti.template()):
@@ -172,3 +180,19 @@ def pressure_gradient(nb: ti.template(), i, p: ti.template(), re, n0, mask: ti.t
         inv, ok = moment_matrix_inverse(acc.C, n0, guard)
         out = inv @ acc.g / n0
     return out
+
+
+@ti.func
+def pressure_gradient_symmetric(nb: ti.template(), i, p: ti.template(), p_hat: ti.template(), re, n0,
+                                mask: ti.template()):
+    """Antisymmetric pressure gradient of CMPS (Khayyer & Gotoh 2008, Coastal Eng. 55, eq. 13):
+
+        <grad p>_i = d/n0 sum_j [(p_i + p_j) - (p-hat_i + p-hat_j)] r_ij w_ij / |r_ij|^2
+
+    with p-hat the neighbourhood minimum of each particle (``p_hat``, computed beforehand).
+    The pair term is symmetric in i and j times r_ij, so the pressure forces of two fluid
+    particles are equal and opposite: linear momentum is conserved to round-off."""
+    d = ti.static(nb.dim)
+    acc = ti.Struct(g=ti.Vector.zero(float, d))
+    nb.for_each_neighbour(i, nb.state.x[i], re, mask, ti.static(_pgrad_sym_body(p, p_hat, re)), acc)
+    return acc.g * (d / n0)

@@ -31,7 +31,8 @@ def plot_run(run_dir, out_dir=None):
     out_dir = out_dir or os.path.join(run_dir, "plots")
     os.makedirs(out_dir, exist_ok=True)
     written = []
-    names = [c for c in cols if c not in probes_csv.BASE_COLUMNS]
+    names = [c for c in cols if c not in probes_csv.RESERVED]
+    written.append(_diagnostics(plt, cols, out_dir))
     for name in names:
         fig, ax = plt.subplots(figsize=(7, 3.6), dpi=110)
         ax.plot(cols["t"], cols[name], lw=1.2, label=name)
@@ -48,3 +49,27 @@ def plot_run(run_dir, out_dir=None):
         plt.close(fig)
         written.append(path)
     return written
+
+
+def _diagnostics(plt, cols, out_dir):
+    """One figure of the energy budget and particle-quality columns."""
+    fig, axes = plt.subplots(3, 1, figsize=(7, 7.5), dpi=110, sharex=True)
+    t = cols["t"]
+    if "energy_growth" in cols:
+        axes[0].plot(t, [100 * g for g in cols["energy_growth"]], lw=1.2)
+        axes[0].axhline(0.0, color="k", lw=0.8)
+        axes[0].set_ylabel("E - E0 [% of releasable]")
+    if "speed_ratio" in cols:
+        axes[1].plot(t, cols["speed_ratio"], lw=1.2)
+        axes[1].set_ylabel("max |u| / sqrt(2gH)")
+    for c in ("surface_fraction", "spray_fraction", "close_fraction"):
+        if c in cols:
+            axes[2].plot(t, cols[c], lw=1.2, label=c)
+    axes[2].set_ylabel("fraction of fluid")
+    axes[2].set_xlabel("t [s]")
+    axes[2].legend(fontsize=8)
+    fig.tight_layout()
+    path = os.path.join(out_dir, "diagnostics.png")
+    fig.savefig(path)
+    plt.close(fig)
+    return path

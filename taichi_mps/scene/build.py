@@ -3,6 +3,8 @@
 Geometry errors (a fluid block overlapping a wall or another block, particles outside the
 domain) are caught here, before anything runs, as :class:`~taichi_mps.errors.SceneError`.
 """
+import math
+
 import numpy as np
 
 from . import geometry as builder
@@ -65,9 +67,66 @@ def check_geometry(scene: Scene):
                                  f"({w.type} lo={w.lo}, hi={w.hi} with its wall layers)")
 
 
+def _inside_solid(pos, regions):
+    for olo, ohi, hlo, hhi in regions:
+        if np.all(pos > olo) and np.all(pos < ohi) and not (
+                hlo is not None and np.all(pos > hlo) and np.all(pos < hhi)):
+            return True
+    return False
+
+
+def check_probes(scene: Scene):
+    """Every probe measures somewhere the fluid can be: inside the domain, and (a kernel
+    pressure probe, a gauge line) not buried in a solid."""
+    path = scene.source_path or scene.name
+    lo, hi = np.array(scene.domain.lo), np.array(scene.domain.hi)
+    regions = solid_regions(scene)
+    for i, p in enumerate(scene.probe):
+        key = f"probe[{i}] ({p.name})"
+        if p.position is not None:
+            pos = np.array(p.position)
+            if np.any(pos < lo) or np.any(pos > hi):
+                raise SceneError(f"{path}: {key}.position = {p.position} lies outside the domain "
+                                 f"lo={scene.domain.lo}, hi={scene.domain.hi}")
+            if p.kind == "pressure" and p.method == "kernel" and _inside_solid(pos, regions):
+                raise SceneError(f"{path}: {key}.position = {p.position} lies inside a wall; a kernel "
+                                 f"pressure probe averages fluid, so place it in the fluid (or use "
+                                 f'method = "nearest_wall")')
+        if p.kind == "water_level" and p.x is not None:
+            xs = np.array(p.x)
+            if np.any(xs < lo[:-1]) or np.any(xs > hi[:-1]):
+                raise SceneError(f"{path}: {key}.x = {p.x} lies outside the domain's horizontal extent "
+                                 f"{scene.domain.lo[:-1]}..{scene.domain.hi[:-1]}")
+        if p.kind == "front" and p.wall is not None and not lo[0] <= p.wall <= hi[0]:
+            raise SceneError(f"{path}: {key}.wall = {p.wall} lies outside the domain along x "
+                             f"({scene.domain.lo[0]}..{scene.domain.hi[0]})")
+
+
+def _check_wall_overlap(path, walls, l0):
+    """Two wall entries whose particles fall on the same lattice sites overlap."""
+    keys, owner = [], []
+    for i, (x, _) in enumerate(walls):
+        keys.append(np.round(x / (0.5 * l0)).astype(np.int64))
+        owner.append(np.full(len(x), i))
+    if len(keys) < 2:
+        return
+    keys = np.concatenate(keys)
+    owner = np.concatenate(owner)
+    _, first, inv = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    inv = inv.reshape(-1)
+    clash = owner != owner[first][inv]
+    if clash.any():
+        k = int(np.flatnonzero(clash)[0])
+        a, b = int(owner[first][inv][k]), int(owner[k])
+        raise SceneError(f"{path}: wall[{a}] and wall[{b}] overlap ({int(clash.sum())} particles of "
+                         f"wall[{b}] sit on wall[{a}]'s, e.g. at {(keys[k] * 0.5 * l0).tolist()}); "
+                         f"move or shrink one of them")
+
+
 def build_particles(scene: Scene):
     """(x, kind, v) of every particle of the scene, checked against the domain."""
     check_geometry(scene)
+    check_probes(scene)
     l0 = scene.particles.l0
     d = scene.particles.dim
     dummy_default = builder.default_dummy_layers(scene.numerics.re_nd)
@@ -86,6 +145,7 @@ def build_particles(scene: Scene):
         vels.append(np.zeros((len(x), d)))
         labels.append(f"wall[{i}]")
     path = scene.source_path or scene.name
+    _check_wall_overlap(path, parts[len(scene.fluid):], l0)
     lo, hi = np.array(scene.domain.lo), np.array(scene.domain.hi)
     for (x, _), label in zip(parts, labels):
         out = np.any((x < lo) | (x >= hi), axis=1)
@@ -117,34 +177,61 @@ def solid_regions(scene: Scene):
     return out
 
 
+# particle and cell indices are 32-bit on the device
+MAX_INDEX = 2**31 - 1
+
+
+def _box_cells(scene, lo, hi, l0):
+    """Lattice sites per axis of a box, as floats (no overflow, whatever the numbers)."""
+    return [math.floor((b - a) / l0 + 1e-6) for a, b in zip(lo, hi)]
+
+
 def count_particles(scene: Scene) -> int:
-    """Particles the scene will have, from the boxes alone (nothing is built)."""
+    """Particles the scene will have, from the boxes alone (nothing is built); raises
+    :class:`SceneError` for a count past what the device indices can address."""
     l0 = scene.particles.l0
     dummy = builder.default_dummy_layers(scene.numerics.re_nd)
-
-    def cells(lo, hi):
-        return np.floor((np.asarray(hi) - np.asarray(lo)) / l0 + 1e-6).astype(np.int64)
-
-    total = 0
+    path = scene.source_path or scene.name
+    total = 0.0
     for f in scene.fluid:
-        total += int(np.prod(cells(f.lo, f.hi)))
+        total += math.prod(float(c) for c in _box_cells(scene, f.lo, f.hi, l0))
     for w in scene.wall:
-        inner = cells(w.lo, w.hi)
+        inner = [float(c) for c in _box_cells(scene, w.lo, w.hi, l0)]
         if w.type == "box":
-            total += int(np.prod(inner))
+            total += math.prod(inner)
             continue
         layers = w.wall_layers + (w.dummy_layers or dummy)
-        outer = inner + 2 * layers
+        outer = [c + 2 * layers for c in inner]
         if w.open_top:
             outer[-1] = inner[-1] + layers
-        total += int(np.prod(outer) - np.prod(inner))
-    return total
+        total += math.prod(outer) - math.prod(inner)
+    if total > MAX_INDEX:
+        raise SceneError(f"{path}: particles.l0 = {l0:g} gives about {total:.3g} particles, more than "
+                         f"{MAX_INDEX:,} (the most a run can index); use a larger l0 or smaller boxes")
+    return int(round(total))
 
 
-def estimate_bytes(n_particles: int, dim: int, pair_weights: bool, precision: str) -> int:
-    """Device memory a simulation of n particles needs (measured per-particle sizes of
-    BENCHMARKS.md, f64; halved reals for f32), with a 20% margin."""
+def grid_cells(scene: Scene, params: SolverParams) -> int:
+    """Cells of the neighbour grid over the domain (its side is the list radius); raises
+    :class:`SceneError` when the domain needs more than the device indices address."""
+    side = params.re_max + params.skin
+    lo, hi = scene.domain.lo, scene.domain.hi
+    cells = math.prod(float(max(1, math.ceil((b - a) / side))) for a, b in zip(lo, hi))
+    if cells > MAX_INDEX:
+        raise SceneError(f"{scene.source_path or scene.name}: the domain lo={lo}, hi={hi} needs about "
+                         f"{cells:.3g} neighbour-grid cells of {side:.3g} m, more than {MAX_INDEX:,}; "
+                         f"shrink [domain] to the region the fluid can reach")
+    return int(cells)
+
+
+# bytes per neighbour-grid cell: cell_count, cell_start (and the two-level cell map), i32
+GRID_BYTES_PER_CELL = 12
+
+
+def estimate_bytes(n_particles: int, dim: int, pair_weights: bool, precision: str, cells: int = 0) -> int:
+    """Memory a simulation of n particles and a grid of ``cells`` cells needs (measured
+    per-particle sizes of BENCHMARKS.md, f64; halved reals for f32), with a 20% margin."""
     per = {(2, True): 830, (2, False): 600, (3, True): 2370, (3, False): 910}[(dim, bool(pair_weights))]
     if precision == "f32":
         per = int(per * 0.6)
-    return int(1.2 * per * n_particles)
+    return int(1.2 * (per * n_particles + GRID_BYTES_PER_CELL * cells))

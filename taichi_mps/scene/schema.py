@@ -20,7 +20,7 @@ from typing import Any, List, Optional, Tuple
 
 from .. import options
 from ..errors import SceneError, SettingError
-from ..io.probes_csv import BASE_COLUMNS
+from ..io.probes_csv import RESERVED
 from ..options import spec
 from ..render.colors import FIELDS as COLOR_FIELDS
 from ..solver.settings import Health, Numerics, Physics, check_rules
@@ -192,8 +192,8 @@ def _check_semantics(s: Scene, c: _Checker):
         key = f"probe[{i}]"
         if p.name in names:
             c.bad(key + ".name", p.name, "a name not used by another probe")
-        if p.name in BASE_COLUMNS:
-            c.bad(key + ".name", p.name, "a name other than the probes.csv base columns")
+        if p.name in RESERVED:
+            c.bad(key + ".name", p.name, "a name other than the probes.csv base and diagnostic columns")
         names.add(p.name)
         if p.kind == "pressure" and p.position is None:
             c.fail(key + ".position", "required for a pressure probe")

@@ -28,6 +28,7 @@ class HealthReport:
     max_move: float         # largest displacement this step, in l0
     fastest: int            # the particle that moved most
     leaked: int             # fluid particles removed this step for being inside a wall
+    vmax: float = 0.0       # max |u| over fluid
 
 
 @ti.data_oriented
@@ -110,7 +111,7 @@ class HealthCheck(backend.FieldOwner):
         return HealthReport(
             nonfinite=bad, first_bad=int(self.first_bad[None]) if bad else -1,
             courant=float(self.vmax[None]) * dt / self.l0, max_move=float(self.move[None]) / self.l0,
-            fastest=int(self.fastest[None]), leaked=int(self.leaked[None]))
+            fastest=int(self.fastest[None]), leaked=int(self.leaked[None]), vmax=float(self.vmax[None]))
 
 
 @dataclass
@@ -131,16 +132,34 @@ class HealthPolicy:
     unconverged solves stop; losing more than ``lost_fraction`` of the fluid stops.
     """
 
-    def __init__(self, cfg, adaptive: bool, n_fluid0: int, dt: float = 0.0):
+    def __init__(self, cfg, adaptive: bool, n_fluid0: int, dt: float = 0.0, speed_scale: float = float("nan")):
         """``cfg``: a :class:`~taichi_mps.solver.settings.Health`; ``dt``: numerics.dt, the
-        reference of the dt-collapse rule."""
+        reference of the dt-collapse rule; ``speed_scale``: sqrt(2 g H) of the speed check
+        (NaN: no check)."""
         self.cfg = cfg
         self.dt0 = float(dt)
+        self.speed_scale = float(speed_scale)
         self.adaptive = adaptive
         self.n_fluid0 = max(int(n_fluid0), 1)
         self.cg_streak = 0
         self.retries = 0
         self.warned = set()
+
+    def judge_output(self, diag: dict, time: float) -> Verdict:
+        """The energy check, on each probes.csv row's budget (:mod:`taichi_mps.scene.energy`):
+        the fluid's mechanical energy may not rise above ``energy_growth_limit`` of the
+        energy it can release."""
+        c = self.cfg
+        g = diag.get("growth", float("nan"))
+        if g == g and g > c.energy_growth_limit:
+            reason = (f"energy growth: the fluid's mechanical energy rose by {100 * g:.3g}% of the energy it "
+                      f"can release (limit {100 * c.energy_growth_limit:g}%) at t = {time:.6g} s")
+            if c.energy == "stop":
+                return Verdict("stop", reason, undo=False)
+            if "energy growth" not in self.warned:
+                self.warned.add("energy growth")
+                return Verdict("ok", warnings=(reason,))
+        return Verdict("ok")
 
     def dt_collapsed(self, dt: float) -> bool:
         """The adaptive time step about to be taken is below ``min_dt_ratio`` x numerics.dt:
@@ -157,14 +176,14 @@ class HealthPolicy:
         c = self.cfg
         warnings = []
 
-        def trouble(policy, reason, shrink=False, undo=True):
+        def trouble(policy, reason, shrink=False, undo=True, key=None):
             if shrink and self.adaptive and self.retries < c.retries:
                 self.retries += 1
                 return Verdict("retry", reason, dt=dt * 0.5)
             if policy == "stop":
                 return Verdict("stop", reason, undo=undo)
-            key = reason.split(" ")[0:2]  # one warning per kind of trouble, not per step
-            key = " ".join(key)
+            # one warning per kind of trouble, not per step
+            key = key or " ".join(reason.split(" ")[0:2])
             if key not in self.warned:
                 self.warned.add(key)
                 warnings.append(reason)
@@ -193,6 +212,11 @@ class HealthPolicy:
                               f"{info.solve.residual:.3g})")
             if v:
                 return v
+        if self.speed_scale == self.speed_scale and health.vmax > c.speed_limit * self.speed_scale:
+            v = trouble(c.speed, f"speed {health.vmax:.3g} m/s = {health.vmax / self.speed_scale:.3g} sqrt(2 g H), "
+                                 f"above the limit {c.speed_limit:g}", undo=False, key="speed")
+            if v:
+                return v
         if removed_total > c.lost_fraction * self.n_fluid0:
             v = trouble(c.lost, f"{removed_total} particles lost (left the domain or crossed a wall), more than "
                                 f"{100 * c.lost_fraction:g}% of the {self.n_fluid0} fluid particles",
@@ -209,6 +233,8 @@ FIXES = {
     "particle": "reduce dt or numerics.courant; a particle squeezed between walls also does this",
     "the pressure solve": "raise numerics.cg_max_iter or numerics.cg_tol, or reduce dt",
     "lost": "enlarge [domain], close the tank, or raise health.lost_fraction if the splash is expected",
+    "energy": "reduce dt or numerics.courant; the method creates energy in this flow (see README Validation)",
+    "speed": "reduce dt or numerics.courant; isolated particles are being accelerated",
 }
 
 

@@ -122,7 +122,9 @@ class _Resolved:
     def tolerance(self, precision: str) -> float:
         if self.cg_tol is not None:
             return self.cg_tol
-        return 1e-9 if precision == "f64" else 1e-6
+        # f32: the true residual of these systems bottoms out at 4-7e-6 (measured on a
+        # 2D tank, restarts included), so 1e-6 is unattainable once it is the criterion
+        return 1e-9 if precision == "f64" else 1e-5
 
 
 SolverParams = dataclasses.make_dataclass(

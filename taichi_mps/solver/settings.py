@@ -18,6 +18,7 @@ from ..options import spec
 
 SOURCES = ("pnd", "divergence", "mixed")
 GRADIENTS = ("standard", "corrected")
+PRESSURE_GRADIENTS = ("standard", "corrected", "symmetric")
 PRECONDITIONERS = ("auto", "jacobi", "ssor", "twolevel")
 POLICIES = ("stop", "warn")
 
@@ -49,20 +50,22 @@ class Numerics:
     surface_count_ratio: float = spec(0.0, kind=float, lo=0.0, hi=1.0,
                                       doc="also free surface below this fraction of the lattice's "
                                           "neighbour count; 0: off")
-    source: str = spec("mixed", kind=str, choices=SOURCES,
+    source: str = spec("pnd", kind=str, choices=SOURCES,
                        doc="PPE source: pnd (eq. 21), divergence (eq. 22), mixed (divergence + "
                            "gamma x pnd, Tanaka & Masunaga 2010)")
     source_gradient: str = spec("corrected", kind=str, choices=GRADIENTS,
                                 doc="gradient in the source's divergence: standard (eq. 1) or corrected (eq. 17)")
-    pressure_gradient: str = spec("corrected", kind=str, choices=GRADIENTS,
-                                  doc="gradient in the pressure force")
+    pressure_gradient: str = spec("standard", kind=str, choices=PRESSURE_GRADIENTS,
+                                  doc="pressure force: standard (eq. 1) or corrected (eq. 17), both on p - "
+                                      "p-hat_i; symmetric: the antisymmetric CMPS pair form (Khayyer & Gotoh "
+                                      "2008), momentum-conserving")
     gamma: Optional[float] = spec(None, kind=float, lo=0.0, hi=1.0, optional=True,
                                   doc="relaxation of the pnd term; default 0.2 (pnd) / 0.05 (mixed)")
     compressibility: float = spec(0.0, kind=float, lo=0.0, hi=1.0,
                                   doc="alpha of the PPE diagonal term alpha rho/dt^2 p")
     clamp_negative: bool = spec(True, kind=bool, doc="clamp negative pressure to 0 after the solve")
     cg_tol: Optional[float] = spec(None, kind=float, lo=0.0, lo_open=True, hi=1.0, optional=True,
-                                   doc="relative residual of the pressure solve; default 1e-9 (f64) / 1e-6 (f32)")
+                                   doc="relative residual of the pressure solve; default 1e-9 (f64) / 1e-5 (f32, whose true residual bottoms out near 5e-6)")
     cg_max_iter: int = spec(2000, kind=int, lo=1, hi=10**7, doc="iterations per pressure solve")
     guard: float = spec(1.0e-3, kind=float, lo=0.0, hi=1.0,
                         doc="det C / (tr C/d)^d below which the corrected gradient (eq. 17) "
@@ -99,6 +102,15 @@ class Health:
     cg_failures: int = spec(5, kind=int, lo=1, doc="consecutive unconverged solves")
     lost: str = spec("stop", kind=str, choices=POLICIES, doc="more than lost_fraction of the fluid lost")
     lost_fraction: float = spec(0.01, kind=float, lo=0.0, hi=1.0, doc="of the initial fluid")
+    energy: str = spec("warn", kind=str, choices=POLICIES,
+                       doc="the fluid's mechanical energy rose above energy_growth_limit (a gravity-driven "
+                           "flow can only lose it)")
+    energy_growth_limit: float = spec(0.01, kind=float, lo=0.0,
+                                      doc="E - E0 as a fraction of the potential energy the fluid releases "
+                                          "settling flat in its tank (probes.csv energy_growth)")
+    speed: str = spec("warn", kind=str, choices=POLICIES, doc="a fluid particle faster than speed_limit")
+    speed_limit: float = spec(2.5, kind=float, lo=0.0, lo_open=True,
+                              doc="max |u| in units of sqrt(2 g H), H the initial fluid's height span")
     retries: int = spec(4, kind=int, lo=0, hi=20, doc="dt halvings per step with adaptive dt")
     min_dt_ratio: float = spec(1e-3, kind=float, lo=0.0, hi=1.0,
                                doc="adaptive dt below this fraction of numerics.dt: blown up (stops)")

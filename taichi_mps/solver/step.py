@@ -14,7 +14,7 @@ import taichi as ti
 
 from .. import backend
 from ..mps import operators
-from ..state import FLUID, M_ALL, M_SOLVE, REMOVED
+from ..state import FLUID, M_ALL, M_SOLVE, REMOVED, WALL
 
 
 @ti.data_oriented
@@ -37,11 +37,15 @@ class StepKernels(backend.FieldOwner):
         self.n0_grad = p.n0_grad
         self.guard = p.guard
         self.corrected_force = p.pressure_gradient == "corrected"
+        self.symmetric_force = p.pressure_gradient == "symmetric"
         self.coll_dist = p.collision_ratio * p.l0
         self.restitution = p.restitution
         fb = self._open_fields()
         self.acc = ti.Vector.field(self.dim, float)
         fb.dense(ti.i, self.capacity).place(self.acc)
+        if self.symmetric_force:
+            self.p_hat = ti.field(float)
+            fb.dense(ti.i, self.capacity).place(self.p_hat)
         self.vmax = ti.field(float)
         fb.place(self.vmax)
         self._close_fields()
@@ -110,13 +114,25 @@ class StepKernels(backend.FieldOwner):
 
     @ti.kernel
     def correct(self, dt: float):
-        """u' = -dt/rho grad p (standard eq. (1) or corrected eq. (17), with p-hat);
-        u = u* + u'; r = r* + dt u'."""
+        """u' = -dt/rho grad p (standard eq. (1), corrected eq. (17), both with p-hat, or the
+        antisymmetric CMPS form); u = u* + u'; r = r* + dt u'."""
+        if ti.static(self.symmetric_force):
+            for i in range(self.capacity):
+                ph = 0.0
+                k = self.state.kind[i]
+                if k == FLUID or k == WALL:
+                    ph = operators.neighbourhood_min(self.nb, i, self.state.p, self.re_grad, M_SOLVE)
+                self.p_hat[i] = ph
         for i in range(self.capacity):
             a = ti.Vector.zero(float, self.dim)
             if self.state.kind[i] == FLUID:
-                g = operators.pressure_gradient(self.nb, i, self.state.p, self.re_grad, self.n0_grad,
-                                                M_SOLVE, self.corrected_force, self.guard)
+                g = ti.Vector.zero(float, self.dim)
+                if ti.static(self.symmetric_force):
+                    g = operators.pressure_gradient_symmetric(self.nb, i, self.state.p, self.p_hat, self.re_grad,
+                                                              self.n0_grad, M_SOLVE)
+                else:
+                    g = operators.pressure_gradient(self.nb, i, self.state.p, self.re_grad, self.n0_grad,
+                                                    M_SOLVE, self.corrected_force, self.guard)
                 a = -g / self.rho
             self.acc[i] = a
         for i in range(self.capacity):

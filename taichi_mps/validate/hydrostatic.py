@@ -7,8 +7,9 @@ Cases (same tank, resolution and dt):
 * case 3  -- divergence source with the corrected gradient (eq. 22 + eq. 17), standard force:
              the paper's proposal, exactly as the paper defines it
 * case 3c -- case 3 with the corrected gradient in the pressure force as well
-* case 4  -- mixed source (divergence corrected + pnd gamma = 0.05), corrected force: the
-             project's default
+* case 4  -- mixed source (divergence corrected + pnd gamma = 0.05), corrected force (the
+             default before the energy budget showed it creates energy in dam breaks)
+* default -- the package default (pnd source, gamma = 0.2, standard force)
 
 Table (over the last half of the run): mean, std, drift and min/max of p/rho g H at the
 bottom-centre wall particle; mean surface error in l0 (highest particle, and the median of
@@ -33,6 +34,7 @@ CASES = {
                 "numerics.pressure_gradient=corrected"],
     "case 4": ["numerics.source=mixed", "numerics.gamma=0.05", "numerics.source_gradient=corrected",
                "numerics.pressure_gradient=corrected"],
+    "default": [],
 }
 
 

@@ -20,12 +20,12 @@ H = 0.3
 G = 9.81
 GAUGES = {"H1": "1_2", "H2": "2_3", "H3": "3_3", "H4": "4_4"}
 CASES = {
-    "case 1 (pnd, gamma 0.2, standard force)": ["numerics.source=pnd", "numerics.gamma=0.2",
+    "case 1 (default: pnd, gamma 0.2, standard force)": ["numerics.source=pnd", "numerics.gamma=0.2",
                                                "numerics.pressure_gradient=standard",
                                                "numerics.source_gradient=standard"],
     "case 1c (pnd, gamma 0.2, corrected force)": ["numerics.source=pnd", "numerics.gamma=0.2",
                                                  "numerics.pressure_gradient=corrected"],
-    "case 4 (default: mixed, corrected)": ["numerics.source=mixed", "numerics.gamma=0.05",
+    "case 4 (mixed, corrected)": ["numerics.source=mixed", "numerics.gamma=0.05",
                                           "numerics.source_gradient=corrected",
                                           "numerics.pressure_gradient=corrected"],
 }

@@ -34,9 +34,9 @@ def finished(scene, out_dir, ignore=("source_path",)):
     mine = json.loads(json.dumps(dataclasses.asdict(scene), default=str))
     same = {k: v for k, v in mine.items() if k not in ignore} == \
         {k: v for k, v in summ.get("config", {}).items() if k not in ignore}
-    if not same or summ.get("status") not in ("completed", "diverged", "interrupted"):
+    if not same or summ.get("status") not in ("completed", "completed_with_warnings", "diverged", "interrupted"):
         return None
-    if "health" in ignore and summ["status"] == "completed" and \
+    if "health" in ignore and summ["status"] in ("completed", "completed_with_warnings") and \
             min(t for t in cols["dt"] if t > 0) < scene.health.min_dt_ratio * scene.numerics.dt:
         return None
     return summ

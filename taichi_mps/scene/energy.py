@@ -1,0 +1,129 @@
+"""The fluid's mechanical energy budget and particle-quality figures of a snapshot.
+
+Energy (per unit depth in 2D), with m = rho l0^d the mass of a particle:
+
+    E_k = sum_i 1/2 m |u_i|^2,    E_p = -sum_i m g . x_i,    E = E_k + E_p   (fluid only)
+
+A gravity-driven flow with fixed walls can only lose mechanical energy: E(t) - E(0) <= 0
+(the numerical scheme may not create any).  ``growth`` is E(t) - E(0) as a fraction of the
+potential energy the fluid releases when it settles flat in its container,
+
+    E_released = M g (z_c0 - z_floor - h/2),   h = N l0^d / A,
+
+with M = N m, z_c0 the initial centre of mass height, A the plan area of the first tank
+that holds the fluid and z_floor its floor (gravity along the last axis).  Where that is
+undefined (no tank, gravity not vertical, nothing to release) growth is NaN and only
+E - E(0) is reported.
+
+Particle quality:
+
+* ``speed_ratio``: max |u| over the fluid divided by sqrt(2 g H), H the initial fluid's
+  height span (the dam-break speed scale);
+* ``close_fraction``: fraction of fluid particles with another particle closer than 0.5 l0;
+* ``surface_fraction``: fraction of fluid particles with n < beta n0 (the free surface);
+* ``spray_fraction``: fraction of fluid particles with n < 0.3 n0 (isolated: less than a
+  third of a full neighbourhood; a particle on a flat surface has about 0.6 n0).
+"""
+import math
+
+import numpy as np
+
+from ..mps.weights import lattice_constants
+from ..state import FLUID
+
+SPRAY_RATIO = 0.3
+CLOSE_RATIO = 0.5
+
+
+class EnergyBudget:
+    def __init__(self, scene, x0, kind0, v0=None):
+        d = scene.particles.dim
+        self.dim = d
+        self.l0 = scene.particles.l0
+        self.m = scene.physics.rho * self.l0 ** d
+        g = scene.physics.gravity or [0.0] * (d - 1) + [-9.81]
+        self.g = np.asarray(g, np.float64)
+        self.gnorm = float(np.linalg.norm(self.g))
+        self.n0 = lattice_constants(d, self.l0, scene.numerics.re_nd * self.l0).n0
+        self.beta = scene.numerics.beta
+        fluid = kind0 == FLUID
+        xf = x0[fluid]
+        v = np.zeros_like(xf) if v0 is None else v0[fluid]
+        self.e0 = self._kinetic(v) + self._potential(xf)
+        height = float(xf[:, -1].max() - xf[:, -1].min() + self.l0) if len(xf) else 0.0
+        self.speed_scale = math.sqrt(2.0 * self.gnorm * height) if self.gnorm > 0 and height > 0 else float("nan")
+        self.released = self._released(scene, xf)
+
+    def _kinetic(self, v):
+        return float(0.5 * self.m * (v * v).sum())
+
+    def _potential(self, x):
+        return float(-self.m * (x @ self.g).sum())
+
+    def _released(self, scene, xf):
+        vertical = self.gnorm > 0 and np.allclose(self.g[:-1], 0.0) and self.g[-1] < 0
+        if not vertical or not len(xf):
+            return float("nan")
+        for w in scene.wall:
+            if w.type != "tank":
+                continue
+            lo, hi = np.asarray(w.lo), np.asarray(w.hi)
+            if np.all(xf[:, :-1] >= lo[:-1]) and np.all(xf[:, :-1] <= hi[:-1]):
+                area = float(np.prod(hi[:-1] - lo[:-1]))
+                h = len(xf) * self.l0 ** self.dim / area
+                out = len(xf) * self.m * self.gnorm * (float(xf[:, -1].mean()) - lo[-1] - 0.5 * h)
+                return out if out > 0 else float("nan")
+        return float("nan")
+
+    def measure(self, snap) -> dict:
+        fluid = snap["kind"] == FLUID
+        x, v = snap["x"][fluid], snap["v"][fluid]
+        ek, ep = self._kinetic(v), self._potential(x)
+        change = ek + ep - self.e0
+        growth = change / self.released if self.released == self.released else float("nan")
+        vmax = float(np.sqrt((v * v).sum(1)).max()) if len(v) else 0.0
+        n = snap["n"][fluid]
+        count = max(len(n), 1)
+        # before the first step the number density has not been computed (all zero)
+        known = bool(len(n)) and float(n.max()) > 0.0
+        return {
+            "kinetic": ek, "potential": ep, "total": ek + ep, "change": change, "growth": growth,
+            "speed_ratio": vmax / self.speed_scale if self.speed_scale == self.speed_scale else float("nan"),
+            "surface_fraction": float((n < self.beta * self.n0).sum()) / count if known else float("nan"),
+            "spray_fraction": float((n < SPRAY_RATIO * self.n0).sum()) / count if known else float("nan"),
+            "close_fraction": close_fraction(snap["x"], fluid, CLOSE_RATIO * self.l0),
+        }
+
+
+def close_fraction(x, fluid, dist):
+    """Fraction of the fluid particles with another particle (any kind) closer than ``dist``,
+    by a cell hash of side ``dist`` (pairs closer than it lie in adjacent cells)."""
+    nf = int(fluid.sum())
+    if nf == 0:
+        return 0.0
+    cells = np.floor(x / dist).astype(np.int64)
+    cells -= cells.min(0)
+    ext = cells.max(0) + 3
+    key = np.zeros(len(x), np.int64)
+    for k in range(x.shape[1]):
+        key = key * int(ext[k]) + cells[:, k] + 1
+    order = np.argsort(key, kind="stable")
+    skey = key[order]
+    close = np.zeros(len(x), bool)
+    fi = np.flatnonzero(fluid)
+    offsets = np.stack(np.meshgrid(*[[-1, 0, 1]] * x.shape[1], indexing="ij"), -1).reshape(-1, x.shape[1])
+    for off in offsets:
+        shift = 0
+        for k in range(x.shape[1]):
+            shift = shift * int(ext[k]) + int(off[k])
+        target = key[fi] + shift
+        start = np.searchsorted(skey, target, "left")
+        end = np.searchsorted(skey, target, "right")
+        width = int((end - start).max()) if len(start) else 0
+        for t in range(width):
+            has = start + t < end
+            j = order[np.minimum(start + t, len(order) - 1)]
+            ok = has & (j != fi)
+            r2 = ((x[fi] - x[j]) ** 2).sum(1)
+            close[fi[ok & (r2 < dist * dist)]] = True
+    return float(close[fi].sum()) / nf

@@ -1,0 +1,151 @@
+"""The energy budget and particle-quality figures (scene/energy.py), the health checks that
+use them, and the momentum-conserving pressure force."""
+import numpy as np
+import pytest
+
+from taichi_mps.scene.energy import EnergyBudget, close_fraction
+from taichi_mps.scene.schema import scene_from_dict
+from taichi_mps.state import FLUID
+
+DAM = {
+    "particles": {"dim": 2, "l0": 0.01},
+    "domain": {"lo": [-0.1, -0.1], "hi": [1.1, 1.0]},
+    "fluid": [{"lo": [0.0, 0.0], "hi": [0.2, 0.4]}],
+    "wall": [{"type": "tank", "lo": [0.0, 0.0], "hi": [0.8, 0.6]}],
+}
+
+
+def column():
+    scene = scene_from_dict(DAM)
+    from taichi_mps.scene.build import build_particles
+
+    x, kind, v = build_particles(scene)
+    return scene, x, kind, v
+
+
+def snap_of(x, kind, v=None, n=None):
+    return {"x": x, "kind": kind, "v": np.zeros_like(x) if v is None else v, "p": np.zeros(len(x)),
+            "n": np.zeros(len(x)) if n is None else n}
+
+
+def test_released_energy_is_the_analytic_one():
+    scene, x, kind, v = column()
+    b = EnergyBudget(scene, x, kind, v)
+    m = 1000.0 * 0.2 * 0.4  # kg per metre
+    h = 0.2 * 0.4 / 0.8     # flat depth in the 0.8 m tank
+    assert b.released == pytest.approx(m * 9.81 * (0.2 - h / 2), rel=1e-12)
+    assert b.speed_scale == pytest.approx(np.sqrt(2 * 9.81 * 0.4), rel=1e-12)
+
+
+def test_energy_change_of_a_known_motion():
+    scene, x, kind, v = column()
+    b = EnergyBudget(scene, x, kind, v)
+    fluid = kind == FLUID
+    moved = x.copy()
+    moved[fluid, 1] -= 0.05                  # the whole column 5 cm down: -M g 0.05
+    vel = np.zeros_like(x)
+    vel[fluid] = [1.0, 0.0]                  # and moving at 1 m/s: + M/2
+    d = b.measure(snap_of(moved, kind, vel))
+    M = 1000.0 * 0.2 * 0.4
+    assert d["change"] == pytest.approx(-M * 9.81 * 0.05 + 0.5 * M, rel=1e-10)
+    assert d["growth"] == pytest.approx(d["change"] / b.released, rel=1e-12)
+    assert d["speed_ratio"] == pytest.approx(1.0 / b.speed_scale, rel=1e-12)
+    assert b.measure(snap_of(x, kind))["change"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_no_tank_no_released_energy():
+    raw = dict(DAM, wall=[])
+    scene = scene_from_dict(raw)
+    from taichi_mps.scene.build import build_particles
+
+    x, kind, v = build_particles(scene)
+    b = EnergyBudget(scene, x, kind, v)
+    assert np.isnan(b.released) and np.isnan(b.measure(snap_of(x, kind))["growth"])
+
+
+def test_close_fraction_against_brute_force():
+    rng = np.random.default_rng(3)
+    for dim in (2, 3):
+        x = rng.uniform(0, 1, (300, dim))
+        fluid = rng.uniform(size=300) < 0.7
+        d = 0.06 if dim == 2 else 0.12
+        D = np.sqrt(((x[:, None] - x[None]) ** 2).sum(-1))
+        np.fill_diagonal(D, np.inf)
+        want = (D.min(1) < d)[fluid].mean()
+        assert close_fraction(x, fluid, d) == pytest.approx(want, abs=0)
+
+
+def test_surface_and_spray_fractions():
+    scene, x, kind, v = column()
+    b = EnergyBudget(scene, x, kind, v)
+    assert np.isnan(b.measure(snap_of(x, kind))["surface_fraction"])  # n not computed yet
+    n = np.full(len(x), b.n0)
+    fluid = np.flatnonzero(kind == FLUID)
+    n[fluid[:10]] = 0.9 * b.n0   # surface
+    n[fluid[10:15]] = 0.1 * b.n0  # spray (and surface)
+    d = b.measure(snap_of(x, kind, n=n))
+    assert d["surface_fraction"] == pytest.approx(15 / len(fluid))
+    assert d["spray_fraction"] == pytest.approx(5 / len(fluid))
+
+
+def test_energy_policy_warns_once_or_stops():
+    from taichi_mps.solver.health import HealthPolicy
+    from taichi_mps.solver.settings import Health
+
+    warn = HealthPolicy(Health(), adaptive=False, n_fluid0=10)
+    assert warn.judge_output({"growth": 0.005}, 0.1).warnings == ()
+    first = warn.judge_output({"growth": 0.02}, 0.2)
+    assert first.action == "ok" and "energy growth" in first.warnings[0]
+    assert warn.judge_output({"growth": 0.03}, 0.3).warnings == ()
+    stop = HealthPolicy(Health(energy="stop"), adaptive=False, n_fluid0=10)
+    v = stop.judge_output({"growth": 0.02}, 0.2)
+    assert v.action == "stop" and not v.undo
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_symmetric_pressure_force_conserves_momentum(dim, f64):
+    """Khayyer & Gotoh's antisymmetric form: on a random cloud with random pressures the
+    pressure forces sum to zero (round-off); the standard form's do not."""
+    from taichi_mps.solver.params import SolverParams
+    from taichi_mps.solver.simulation import Simulation
+
+    rng = np.random.default_rng(11)
+    l0 = 0.1
+    side = 8 if dim == 2 else 5
+    g = np.stack(np.meshgrid(*[np.arange(side)] * dim, indexing="ij"), -1).reshape(-1, dim) * l0
+    x = g + rng.uniform(-0.2, 0.2, g.shape) * l0
+    kind = np.full(len(x), FLUID)
+    out = {}
+    for force in ("symmetric", "standard"):
+        p = SolverParams(dim=dim, l0=l0, pressure_gradient=force, nu=0.0)
+        sim = Simulation(x, kind, p, [-1.0] * dim, [2.0] * dim)
+        sim.rebuild_neighbours()
+        sim.state.p.from_numpy(rng.uniform(0, 1000, len(x)))
+        sim.state.v.fill(0)
+        sim.kernels.correct(1e-3)
+        dv = sim.state.v.to_numpy()
+        out[force] = np.abs(dv.sum(0)).max() / np.abs(dv).sum()
+        sim.release()
+    assert out["symmetric"] < 1e-13, out
+    assert out["standard"] > 1e-4, out
+
+
+def test_default_method_keeps_the_energy_budget_in_a_coarse_dam_break(tmp_path, f64):
+    """The package default on the Koshizuka-Oka dam break at L/10 to t = 1.5 s (the front
+    hits the wall at ~0.4 s, the reflected wave plunges at ~0.8-1.1 s, where the old default
+    blew up): completed without warnings, E - E0 never above +1% of the releasable energy,
+    no particle faster than 2.5 sqrt(2 g H), at most 0.5% of the fluid lost."""
+    from taichi_mps.app.runner import Runner
+    from taichi_mps.io import probes_csv
+    from taichi_mps.scene.catalog import resolve_scene
+    from taichi_mps.scene.schema import load_scene
+
+    scene = load_scene(resolve_scene("dam_break_2d"), ["particles.l0=0.0146", "run.end_time=1.5",
+                                                      "render.frame_interval=0.0", "run.snapshot_interval=0.0"])
+    s = Runner(scene, str(tmp_path / "o"), quiet=True).execute()
+    assert s["status"] == "completed" and not s["warnings"], (s["status"], s["warnings"])
+    cols = probes_csv.read(str(tmp_path / "o" / "probes.csv"))
+    assert cols["t"][-1] == pytest.approx(1.5)
+    assert max(cols["energy_growth"]) <= 0.01
+    assert max(cols["speed_ratio"]) <= 2.5
+    assert s["removed_particles"] <= 0.005 * s["particles"]["fluid"]
