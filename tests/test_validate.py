@@ -106,3 +106,30 @@ def test_default_row_of_the_matrix(tmp_path, f64):
     assert s["status"] == "completed" and cols["t"][-1] == pytest.approx(3.0)
     assert max(cols["energy_growth"]) <= 0.01 and max(cols["speed_ratio"]) <= 2.5
     assert s["removed_particles"] <= 0.005 * s["particles"]["fluid"]
+
+
+def test_spheric2_metrics_of_the_experiment_itself_are_zero():
+    """The SPHERIC test 2 harness against its own reference: zero height error at every
+    gauge, zero P1 peak-time error; and a run 5 cm too high has 5 cm RMS error."""
+    from taichi_mps.validate import spheric2
+
+    exp = spheric2.read_csv(spheric2.reference_file())
+    cols = {"t": list(exp["t_s"]), "P1": list(exp["P1_Pa"]), "energy_growth": [0.0]}
+    for g, col in spheric2.GAUGES.items():
+        cols[g] = list(exp[col])
+    m = spheric2.metrics(cols, exp)
+    assert all(v == pytest.approx(0.0, abs=1e-12) for v in m["rms"].values())
+    assert m["p1_peak_error"] == 0.0 and 0.3 < m["p1_peak_t_exp"] < 0.7
+    high = dict(cols, **{g: [h + 0.05 for h in cols[g]] for g in spheric2.GAUGES})
+    assert all(v == pytest.approx(0.05, rel=1e-9) for v in spheric2.metrics(high, exp)["rms"].values())
+
+
+def test_vendored_spheric2_data_match_the_shared_file():
+    from taichi_mps.validate import spheric2
+
+    base = spheric2.validation_dir()
+    if base is None or not os.path.isfile(os.path.join(base, spheric2.FILE)):
+        pytest.skip("shared reference data not present on this machine")
+    full = spheric2.read_csv(os.path.join(base, spheric2.FILE))
+    mine = spheric2.read_csv(os.path.join(spheric2.DATA, spheric2.FILE + ".gz"))
+    assert all(np.array_equal(full[k], mine[k]) for k in full)

@@ -1,4 +1,4 @@
-"""``python -m taichi_mps validate [gradient|hydrostatic|lobovsky|all] [--quick]``.
+"""``python -m taichi_mps validate [gradient|hydrostatic|lobovsky|spheric2|all] [--quick]``.
 
 The front end of :mod:`taichi_mps.validate` (which runs no argument parsing itself).
 Writes ``renders/validation/<case>/report.md`` (tables, plots, CSVs) and prints the
@@ -11,7 +11,7 @@ from .. import backend
 from .args import Parser, backend_args
 from .runner import run_quiet
 
-CASES = ("gradient", "hydrostatic", "lobovsky", "all")
+CASES = ("gradient", "hydrostatic", "lobovsky", "spheric2", "all")
 
 
 def main(argv):
@@ -25,7 +25,7 @@ def main(argv):
     backend_args(p)
     a = p.parse_args(argv)
     backend.init(arch=a.arch, precision=a.precision)
-    todo = ("gradient", "hydrostatic", "lobovsky") if a.case == "all" else (a.case,)
+    todo = ("gradient", "hydrostatic", "lobovsky", "spheric2") if a.case == "all" else (a.case,)
     for case in todo:
         out = os.path.join(a.out, case)
         if case == "gradient":
@@ -36,8 +36,12 @@ def main(argv):
             from ..validate import hydrostatic as m
 
             rep, _ = m.run(out, run_quiet, quick=a.quick, only=a.only, reuse=a.reuse)
-        else:
+        elif case == "lobovsky":
             from ..validate import lobovsky as m
+
+            rep, _ = m.run(out, run_quiet, quick=a.quick, reuse=a.reuse)
+        else:
+            from ..validate import spheric2 as m
 
             rep, _ = m.run(out, run_quiet, quick=a.quick, reuse=a.reuse)
         print(rep.markdown())

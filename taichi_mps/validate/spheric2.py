@@ -1,0 +1,94 @@
+"""SPHERIC test 2 (Issa & Violeau 2006): the MARIN 3D dam break with a box obstacle of
+Kleefsman et al. (2005, J. Comput. Phys. 206:363-393), against the measured water heights
+H1-H4 and the pressures P1, P3 on the obstacle's front face.
+
+Gauge naming is Kleefsman's (H1 x = 0.496 m, H2 0.992, H3 1.488, H4 2.638 in the reservoir);
+the raw file's H1/H3 columns are swapped with respect to it (see the data file's header).
+Metrics over 0 <= t <= 6 s (or the run's end): RMS error of each water height [m]; the time
+of P1's first peak (the largest P1 within the first impact window, t <= 1 s) in the run and
+in the experiment, and its relative error; the run's largest energy growth.
+"""
+import os
+
+import numpy as np
+
+from ..scene.catalog import resolve_scene
+from ..scene.schema import load_scene
+from .lobovsky import read_csv, validation_dir
+from .report import Report
+from .runs import run_scene
+
+FILE = "spheric_test2_kleefsman2005_marin_exp.csv"
+DATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data")
+# Kleefsman's gauge -> the column of the raw file
+GAUGES = {"H1": "H3_orig_x0.496_m", "H2": "H2_orig_x0.992_m", "H3": "H1_orig_x1.488_m", "H4": "H4_orig_x2.638_m"}
+T_END = 6.0
+IMPACT_WINDOW = 1.0
+
+
+def reference_file():
+    base = validation_dir()
+    if base is not None and os.path.isfile(os.path.join(base, FILE)):
+        return os.path.join(base, FILE)
+    return os.path.join(DATA, FILE + ".gz")
+
+
+def first_peak(t, p):
+    """Time of the largest value within the first impact window."""
+    t, p = np.asarray(t), np.asarray(p)
+    sel = t <= IMPACT_WINDOW
+    return float(t[sel][np.argmax(p[sel])]) if sel.any() else float("nan")
+
+
+def metrics(cols, exp):
+    """RMS height errors [m] per gauge over t <= min(T_END, run end), P1 peak times."""
+    t = np.asarray(cols["t"], float)
+    end = min(T_END, float(t[-1]))
+    sel = exp["t_s"] <= end
+    rms = {}
+    for g, col in GAUGES.items():
+        sim = np.interp(exp["t_s"][sel], t, np.asarray(cols[g], float))
+        rms[g] = float(np.sqrt(((sim - exp[col][sel]) ** 2).mean()))
+    t_exp = first_peak(exp["t_s"], exp["P1_Pa"])
+    t_sim = first_peak(t, cols["P1"])
+    growth = [g for g in cols.get("energy_growth", []) if g == g]
+    return {"rms": rms, "end": end, "p1_peak_t": t_sim, "p1_peak_t_exp": t_exp,
+            "p1_peak_error": (t_sim - t_exp) / t_exp, "p1_peak": float(np.max(cols["P1"])),
+            "energy_growth_max": max(growth) if growth else float("nan")}
+
+
+def run(out_dir, execute, quick=False, plots=True, reuse=False):
+    """``execute(scene, run_dir) -> summary`` runs the case (see :mod:`taichi_mps.validate`)."""
+    rep = Report(out_dir, "SPHERIC test 2 (Kleefsman et al. 2005), 3D dam break with obstacle")
+    ref = reference_file()
+    exp = read_csv(ref)
+    rep.text(f"Reference data: `{ref}`. Shipped scene `dam_break_3d` (l0 = 0.05 m), the package default method.")
+    end = 1.0 if quick else T_END
+    scene = load_scene(resolve_scene("dam_break_3d"), [f"run.end_time={end}"])
+    scene.render.frame_interval = 0.0
+    cols, summ = run_scene(scene, os.path.join(out_dir, "run"), execute, reuse=reuse)
+    m = metrics(cols, exp)
+    m["status"] = summ["status"]
+    rep.table(f"Water heights (RMS error over 0-{m['end']:.3g} s) and P1's first peak",
+              ["status", "t end [s]"] + [f"{g} RMS [m]" for g in GAUGES]
+              + ["P1 peak t [s]", "measured [s]", "error", "energy growth max"],
+              [[summ["status"], f"{float(cols['t'][-1]):.3f}"] + [f"{m['rms'][g]:.4f}" for g in GAUGES]
+               + [f"{m['p1_peak_t']:.3f}", f"{m['p1_peak_t_exp']:.3f}", f"{100 * m['p1_peak_error']:+.1f}%",
+                  f"{100 * m['energy_growth_max']:+.2f}%"]])
+    if plots:
+        plt = rep.pyplot()
+        if plt is not None:
+            fig, axes = plt.subplots(5, 1, figsize=(7, 11), dpi=110, sharex=True)
+            for ax, (g, col) in zip(axes, GAUGES.items()):
+                ax.plot(exp["t_s"], exp[col], "k-", lw=0.8, label="experiment")
+                ax.plot(cols["t"], cols[g], lw=1.2, label="taichi_mps")
+                ax.set_ylabel(f"{g} [m]")
+            axes[-1].plot(exp["t_s"], exp["P1_Pa"], "k-", lw=0.5, label="experiment")
+            axes[-1].plot(cols["t"], cols["P1"], lw=1.0, label="taichi_mps")
+            axes[-1].set_ylabel("P1 [Pa]")
+            axes[-1].set_xlabel("t [s]")
+            axes[0].legend(fontsize=8)
+            rep.figure(fig, "spheric2.png", "SPHERIC test 2: water heights and P1, run vs experiment")
+            plt.close(fig)
+    rep.write()
+    return rep, m
