@@ -245,9 +245,10 @@ class PCG(backend.FieldOwner):
         Stops when the true residual ``|b - A x| <= tol |b|`` or after ``max_iter``
         iterations: when the recursive residual says converged, one matvec checks the true
         one (in f32 they part: 1e-6 asked, 1.14e-6 measured), and CG restarts from it if
-        it is still too large.  A zero right-hand side gives ``x = 0``.  The preconditioner's ``prepare`` runs first and may raise
-        (the two-level one's :class:`~.twolevel.CoarseStorageShort`, before ``x`` is
-        touched): the owner then makes a larger one and a new PCG, and solves again.
+        it is still too large.  A zero right-hand side gives ``x = 0``.  The
+        preconditioner's ``prepare`` runs first and may raise (the two-level one's
+        :class:`~.twolevel.CoarseStorageShort`, before ``x`` is touched): the owner then
+        makes a larger one and a new PCG, and solves again.
         """
         if self.pre.needs_entries and not getattr(op, "has_entries", False):
             raise ValueError(f"the {self.pre.name} preconditioner needs an operator with stored entries")

@@ -181,9 +181,9 @@ def solid_regions(scene: Scene):
 MAX_INDEX = 2**31 - 1
 
 
-def _box_cells(scene, lo, hi, l0):
+def _box_cells(lo, hi, l0):
     """Lattice sites per axis of a box, as floats (no overflow, whatever the numbers)."""
-    return [math.floor((b - a) / l0 + 1e-6) for a, b in zip(lo, hi)]
+    return [float(math.floor((b - a) / l0 + 1e-6)) for a, b in zip(lo, hi)]
 
 
 def count_particles(scene: Scene) -> int:
@@ -194,9 +194,9 @@ def count_particles(scene: Scene) -> int:
     path = scene.source_path or scene.name
     total = 0.0
     for f in scene.fluid:
-        total += math.prod(float(c) for c in _box_cells(scene, f.lo, f.hi, l0))
+        total += math.prod(_box_cells(f.lo, f.hi, l0))
     for w in scene.wall:
-        inner = [float(c) for c in _box_cells(scene, w.lo, w.hi, l0)]
+        inner = _box_cells(w.lo, w.hi, l0)
         if w.type == "box":
             total += math.prod(inner)
             continue

@@ -35,12 +35,18 @@ SPRAY_RATIO = 0.3
 CLOSE_RATIO = 0.5
 
 
+def kinetic_energy(rho, l0, dim, v) -> float:
+    """sum 1/2 rho l0^d |u|^2 over the velocities ``v`` (the fluid's, per unit depth in 2D)."""
+    return float(0.5 * rho * l0 ** dim * (v * v).sum())
+
+
 class EnergyBudget:
     def __init__(self, scene, x0, kind0, v0=None):
         d = scene.particles.dim
         self.dim = d
         self.l0 = scene.particles.l0
-        self.m = scene.physics.rho * self.l0 ** d
+        self.rho = scene.physics.rho
+        self.m = self.rho * self.l0 ** d
         g = scene.physics.gravity or [0.0] * (d - 1) + [-9.81]
         self.g = np.asarray(g, np.float64)
         self.gnorm = float(np.linalg.norm(self.g))
@@ -55,7 +61,7 @@ class EnergyBudget:
         self.released = self._released(scene, xf)
 
     def _kinetic(self, v):
-        return float(0.5 * self.m * (v * v).sum())
+        return kinetic_energy(self.rho, self.l0, self.dim, v)
 
     def _potential(self, x):
         return float(-self.m * (x @ self.g).sum())

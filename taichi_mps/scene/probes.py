@@ -27,6 +27,7 @@ import numpy as np
 
 from ..state import FLUID, WALL
 from ..mps.weights import lattice_constants
+from .energy import kinetic_energy
 
 PRESSURE_METHODS = ("nearest_wall", "kernel")
 
@@ -136,8 +137,7 @@ def _front(pr, snap):
 
 @probe_kind("kinetic_energy")
 def _kinetic_energy(pr, snap):
-    v = snap["v"][snap["kind"] == FLUID]
-    return float(0.5 * pr.rho * pr.l0 ** pr.dim * (v * v).sum())
+    return kinetic_energy(pr.rho, pr.l0, pr.dim, snap["v"][snap["kind"] == FLUID])
 
 
 @probe_kind("fluid_count")
