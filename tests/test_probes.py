@@ -50,6 +50,42 @@ def test_kernel_pressure_probe_radius_is_re_nd(re_nd, expected):
     assert got == pytest.approx(expected, rel=1e-12)
 
 
+@pytest.mark.parametrize("body, expected", [("leading", 12.0), ("connected", 5.0)])
+def test_front_of_the_connected_body_ignores_a_droplet_ahead(body, expected):
+    """A surge 5 particles long on the bed and a droplet 7 l0 ahead of it: the leading
+    particle is the droplet, the connected body's front is the surge's."""
+    l0 = 0.01
+    surge = np.array([[(i + 0.5) * l0, (j + 0.5) * l0] for i in range(5) for j in range(3)])
+    pts = np.vstack([surge, [[11.5 * l0, 0.5 * l0]], [[-0.5 * l0, -0.5 * l0]]])
+    kind = np.array([FLUID] * 16 + [WALL], np.int32)
+    snap = {"x": pts, "kind": kind, "v": np.zeros_like(pts), "p": np.zeros(len(pts)), "n": np.zeros(len(pts))}
+    cfg = ProbeCfg(name="f", kind="front", wall=0.0, body=body)
+    assert Probe(cfg, l0, 2, 1000.0, pts, kind, re_nd=2.1, beta=0.97)(snap) == pytest.approx(expected * l0)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_pairs_and_bodies_against_brute_force(dim):
+    from taichi_mps.scene.bodies import labels, pairs_within
+
+    rng = np.random.default_rng(dim)
+    x = rng.random((400, dim)) * np.array([1.0, 0.6, 0.8][:dim])
+    r = 0.09 if dim == 2 else 0.16
+    i, j = pairs_within(x, r)
+    d = np.sqrt(((x[:, None] - x[None]) ** 2).sum(-1))
+    bi, bj = np.nonzero(np.triu(d < r, 1))
+    assert sorted(zip(i.tolist(), j.tolist())) == sorted(zip(bi.tolist(), bj.tolist()))
+    # components by repeated boolean matrix closure
+    adj = (d < r)
+    reach = adj.copy()
+    while True:
+        nxt = reach | ((reach.astype(np.int32) @ adj.astype(np.int32)) > 0)
+        if (nxt == reach).all():
+            break
+        reach = nxt
+    lab = labels(x, r)
+    assert (lab == np.argmax(reach, axis=1)).all()
+
+
 def test_every_probe_kind_has_one_registered_measure():
     from taichi_mps.scene import probes
 

@@ -124,6 +124,29 @@ def test_spheric2_metrics_of_the_experiment_itself_are_zero():
     assert all(v == pytest.approx(0.05, rel=1e-9) for v in spheric2.metrics(high, exp)["rms"].values())
 
 
+def test_dambreak_front_error_of_the_experiment_itself_is_zero():
+    from taichi_mps.validate import dambreak
+
+    L = 0.146
+    for label, (T, Z) in dambreak.reference().items():
+        t = T / np.sqrt(2 * dambreak.G / L)
+        rms, mx, n = dambreak.front_errors(t, Z * L, (T, Z), L, 4.0)
+        assert rms == pytest.approx(0.0, abs=1e-12) and n == int((Z < 3.8).sum()) > 3, label
+        rms, mx, n = dambreak.front_errors(t, (Z + 0.1) * L, (T, Z), L, 4.0)
+        assert rms == pytest.approx(0.1, rel=1e-9) and mx == pytest.approx(0.1, rel=1e-9)
+
+
+def test_quick_dambreak_report(tmp_path, f64):
+    from taichi_mps.validate import dambreak
+
+    rep, m = dambreak.run(str(tmp_path), run_quiet, quick=True, plots=False)
+    assert m["status"] == "completed" and m["energy_growth_max"] <= 0.01 and m["lost"] == 0
+    # the quick run (L/10, 0.5 s) covers the experiment's points up to T = 5.8
+    assert all(n >= 4 for per in m["front"].values() for (_, _, n) in per.values())
+    assert all(rms < 0.6 for per in m["front"].values() for (rms, _, _) in per.values())
+    assert (tmp_path / "report.md").exists()
+
+
 def test_vendored_spheric2_data_match_the_shared_file():
     from taichi_mps.validate import spheric2
 

@@ -1,4 +1,4 @@
-"""``python -m taichi_mps validate [gradient|hydrostatic|lobovsky|spheric2|all] [--quick]``.
+"""``python -m taichi_mps validate [gradient|hydrostatic|lobovsky|dambreak|spheric2|all] [--quick]``.
 
 The front end of :mod:`taichi_mps.validate` (which runs no argument parsing itself).
 Writes ``renders/validation/<case>/report.md`` (tables, plots, CSVs) and prints the
@@ -11,7 +11,7 @@ from .. import backend
 from .args import Parser, backend_args
 from .runner import run_quiet
 
-CASES = ("gradient", "hydrostatic", "lobovsky", "spheric2", "all")
+CASES = ("gradient", "hydrostatic", "lobovsky", "dambreak", "spheric2", "all")
 
 
 def main(argv):
@@ -21,11 +21,11 @@ def main(argv):
     p.add_argument("--out", default=os.path.join("renders", "validation"))
     p.add_argument("--only", action="append", choices=("2D", "3D"), help="hydrostatic: one tank only")
     p.add_argument("--reuse", action="store_true",
-                   help="hydrostatic, lobovsky: read finished runs with the same configuration instead of rerunning")
+                   help="hydrostatic, lobovsky, dambreak, spheric2: read finished runs with the same configuration instead of rerunning")
     backend_args(p)
     a = p.parse_args(argv)
     backend.init(arch=a.arch, precision=a.precision)
-    todo = ("gradient", "hydrostatic", "lobovsky", "spheric2") if a.case == "all" else (a.case,)
+    todo = CASES[:-1] if a.case == "all" else (a.case,)
     for case in todo:
         out = os.path.join(a.out, case)
         if case == "gradient":
@@ -38,6 +38,10 @@ def main(argv):
             rep, _ = m.run(out, run_quiet, quick=a.quick, only=a.only, reuse=a.reuse)
         elif case == "lobovsky":
             from ..validate import lobovsky as m
+
+            rep, _ = m.run(out, run_quiet, quick=a.quick, reuse=a.reuse)
+        elif case == "dambreak":
+            from ..validate import dambreak as m
 
             rep, _ = m.run(out, run_quiet, quick=a.quick, reuse=a.reuse)
         else:

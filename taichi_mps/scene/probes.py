@@ -15,7 +15,8 @@ still water of depth H reads exactly H (fluid blocks are cell-centred lattices).
                       connected to the lowest of them, a vertical gap over 2 l0 ending it, so
                       spray and a jet passing overhead do not count (what a wave gauge
                       sees); ``highest`` -- the highest of them.
-* ``front``           leading fluid particle's distance from a back wall's inner face.
+* ``front``           leading fluid particle's distance from a back wall's inner face
+                      (``body = "connected"``: of the largest connected body's, :mod:`.bodies`).
 * ``kinetic_energy``  sum 1/2 rho l0^d |u|^2 over fluid particles.
 * ``fluid_count``     fluid particles present.
 * ``density_error``   mean |n/n0 - 1| over fluid particles that are not on the free surface
@@ -27,9 +28,11 @@ import numpy as np
 
 from ..state import FLUID, WALL
 from ..mps.weights import lattice_constants
+from .bodies import largest_body
 from .energy import kinetic_energy
 
 PRESSURE_METHODS = ("nearest_wall", "kernel")
+BODY_LINK = 1.5  # in l0: neighbours on the lattice (1 l0) and a compressed diagonal (1.41) link
 
 # kind -> function(probe, snap) -> float; one function per kind, registered below
 _KINDS: Dict[str, Callable] = {}
@@ -132,7 +135,11 @@ def _water_level(pr, snap):
 @probe_kind("front")
 def _front(pr, snap):
     xf = _fluid_x(snap)
-    return float(xf[:, 0].max() + 0.5 * pr.l0 - pr.cfg.wall) if len(xf) else float("nan")
+    if not len(xf):
+        return float("nan")
+    if pr.cfg.body == "connected":
+        xf = xf[largest_body(xf, BODY_LINK * pr.l0)]
+    return float(xf[:, 0].max() + 0.5 * pr.l0 - pr.cfg.wall)
 
 
 @probe_kind("kinetic_energy")

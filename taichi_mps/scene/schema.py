@@ -86,6 +86,10 @@ class Probe:
                       doc="water_level: top of the water column connected to the bed, or highest particle")
     wall: Optional[float] = spec(None, kind=float, optional=True, units="m",
                                  doc="front: x of the back wall's inner face")
+    body: str = spec("leading", kind=str, choices=("leading", "connected"),
+                     doc="front: the leading fluid particle, or the leading particle of the largest "
+                         "connected body (pairs closer than 1.5 l0 linked; spray and droplets ahead of "
+                         "the surge ignored)")
     reference: Optional[float] = spec(None, kind=float, optional=True, doc="expected value (summary, plots)")
 
 
