@@ -102,32 +102,63 @@ def test_energy_policy_warns_once_or_stops():
     assert v.action == "stop" and not v.undo
 
 
-@pytest.mark.parametrize("dim", [2, 3])
-def test_symmetric_pressure_force_conserves_momentum(dim, f64):
-    """Khayyer & Gotoh's antisymmetric form: on a random cloud with random pressures the
-    pressure forces sum to zero (round-off); the standard form's do not."""
+def _random_cloud(dim, seed=11, l0=0.1):
+    rng = np.random.default_rng(seed)
+    side = 8 if dim == 2 else 5
+    g = np.stack(np.meshgrid(*[np.arange(side)] * dim, indexing="ij"), -1).reshape(-1, dim) * l0
+    return g + rng.uniform(-0.2, 0.2, g.shape) * l0, rng
+
+
+def _pressure_velocity_change(x, p_values, dim, l0, dt, **params):
+    """The velocity change of the correction step (u' = -dt/rho grad p) on an all-fluid cloud."""
     from taichi_mps.solver.params import SolverParams
     from taichi_mps.solver.simulation import Simulation
 
-    rng = np.random.default_rng(11)
-    l0 = 0.1
-    side = 8 if dim == 2 else 5
-    g = np.stack(np.meshgrid(*[np.arange(side)] * dim, indexing="ij"), -1).reshape(-1, dim) * l0
-    x = g + rng.uniform(-0.2, 0.2, g.shape) * l0
-    kind = np.full(len(x), FLUID)
+    p = SolverParams(dim=dim, l0=l0, nu=0.0, **params)
+    sim = Simulation(x, np.full(len(x), FLUID), p, [-1.0] * dim, [2.0] * dim)
+    sim.rebuild_neighbours()
+    sim.state.p.from_numpy(p_values)
+    sim.state.v.fill(0)
+    sim.kernels.correct(dt)
+    dv = sim.state.v.to_numpy()
+    sim.release()
+    return dv
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_symmetric_and_adjoint_pressure_forces_conserve_momentum(dim, f64):
+    """Khayyer & Gotoh's antisymmetric form and the adjoint of the corrected divergence:
+    on a random cloud with random pressures the pressure forces sum to zero (round-off);
+    the standard form's do not."""
+    x, rng = _random_cloud(dim)
+    pv = rng.uniform(0, 1000, len(x))
     out = {}
-    for force in ("symmetric", "standard"):
-        p = SolverParams(dim=dim, l0=l0, pressure_gradient=force, nu=0.0)
-        sim = Simulation(x, kind, p, [-1.0] * dim, [2.0] * dim)
-        sim.rebuild_neighbours()
-        sim.state.p.from_numpy(rng.uniform(0, 1000, len(x)))
-        sim.state.v.fill(0)
-        sim.kernels.correct(1e-3)
-        dv = sim.state.v.to_numpy()
+    for force in ("symmetric", "adjoint", "standard"):
+        dv = _pressure_velocity_change(x, pv, dim, 0.1, 1e-3, pressure_gradient=force)
         out[force] = np.abs(dv.sum(0)).max() / np.abs(dv).sum()
-        sim.release()
-    assert out["symmetric"] < 1e-13, out
+    assert out["symmetric"] < 1e-13 and out["adjoint"] < 1e-13, out
     assert out["standard"] > 1e-4, out
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("source_gradient", ["standard", "corrected"])
+def test_adjoint_pressure_force_is_minus_the_adjoint_of_the_divergence(dim, source_gradient, f64):
+    """sum_i u_i . <grad p>_i = -sum_j p_j <div u>_j for random u and p on a random cloud,
+    with the divergence of the PPE source (computed independently by ops.divergence)."""
+    from taichi_mps.solver import ops
+
+    x, rng = _random_cloud(dim, seed=5)
+    pv = rng.uniform(0, 1000, len(x))
+    u = rng.normal(size=x.shape)
+    dt, rho = 1e-3, 1000.0
+    # guard 0.9: on this cloud some neighbourhoods take the correction, some fall back
+    dv = _pressure_velocity_change(x, pv, dim, 0.1, dt, pressure_gradient="adjoint", source_gradient=source_gradient,
+                                   guard=0.9)
+    grad_p = -rho * dv / dt
+    div = ops.divergence(x, u, 0.1, re_ratio=2.1, method=source_gradient, guard=0.9)
+    lhs, rhs = (u * grad_p).sum(), -(pv * div).sum()
+    assert lhs == pytest.approx(rhs, rel=1e-10)
+    assert abs(lhs) > 1e-3 * np.abs(u * grad_p).sum()     # not a trivial 0 = 0
 
 
 def test_default_method_keeps_the_energy_budget_in_a_coarse_dam_break(tmp_path, f64):

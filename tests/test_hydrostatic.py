@@ -29,8 +29,11 @@ def run_tank(case, width, depth, until):
 @pytest.mark.parametrize("pressure_gradient", ["corrected", "standard"])
 def test_2d_tank_divergence_corrected_source(precision, pressure_gradient):
     width = depth = 0.3
+    # the seed paper's method as it was measured: the correction wherever the guard (1e-3)
+    # admits it, Koshizuka's collision distance 0.5 l0
     case = tank_2d(l0=0.025, width=width, depth=depth, dt=2e-3, source="divergence",
-                   source_gradient="corrected", pressure_gradient=pressure_gradient)
+                   source_gradient="corrected", pressure_gradient=pressure_gradient, guard=1e-3,
+                   collision_ratio=0.5)
     sim, ratio, iters, converged = run_tank(case, width, depth, until=1.0)
     half = ratio[len(ratio) // 2:]
     d = sim.to_numpy()
@@ -42,10 +45,15 @@ def test_2d_tank_divergence_corrected_source(precision, pressure_gradient):
     assert 5 < iters.mean() < 200
 
 
+LEGACY = {"guard": 1e-3, "collision_ratio": 0.5}  # the earlier methods as they were measured
+
+
 @pytest.mark.parametrize("method, std_limit", [
-    ({}, 0.10),  # the default (pnd, standard force): measured std 0.068 here
-    ({"source": "mixed", "gamma": 0.05, "pressure_gradient": "corrected"}, 0.05),  # measured 0.018
-], ids=["default", "mixed_corrected"])
+    ({}, 0.02),  # the default: measured std 0.0039 (mean 1.031) here
+    ({"source": "pnd", "gamma": 0.2, "pressure_gradient": "standard", "source_gradient": "standard", **LEGACY},
+     0.10),  # the previous default: measured 0.068
+    ({"source": "mixed", "gamma": 0.05, "pressure_gradient": "corrected", **LEGACY}, 0.05),  # measured 0.018
+], ids=["default", "pnd_standard", "mixed_corrected"])
 def test_3d_tank(f64, method, std_limit):
     width = depth = 0.3
     case = tank_3d(l0=0.05, width=width, depth=depth, dt=2e-3, **method)

@@ -87,8 +87,10 @@ def test_particle_driven_into_a_wall_is_removed_as_leaked(f64):
     fluid = np.flatnonzero(kind == FLUID)
     v[fluid[0]] = [-60.0, 0.0]  # 0.12 m in one 2 ms step: 0.095 m deep into the 0.2 m wall shell
     v[fluid[1]] = [-20.0, 0.0]  # 0.04 m: 0.015 m past the face, less than l0 = 0.05 m
-    sim = Simulation(x, kind, solver_params(scene), scene.domain.lo, scene.domain.hi, v=v,
-                     solids=solid_regions(scene))
+    # without the collision model, which (at the default 0.8 l0) would reverse the first
+    # particle among the wall particles before the leak check sees it
+    params = solver_params(scene).with_(collision=False)
+    sim = Simulation(x, kind, params, scene.domain.lo, scene.domain.hi, v=v, solids=solid_regions(scene))
     info = sim.step(2e-3)
     k = sim.state.kind.to_numpy()
     assert info.health.leaked >= 1 and k[fluid[0]] == REMOVED

@@ -34,7 +34,9 @@ def test_cli_run_writes_documented_outputs(tmp_path):
     assert SUMMARY_KEYS <= set(s)
     assert s["status"] == "completed" and s["particles"] == {"fluid": 400, "wall": 144, "dummy": 160, "total": 704}
     assert s["probes"]["p_bottom"]["reference"] == 4905.0
-    assert s["config"]["numerics"]["source"] == "pnd"
+    from taichi_mps.solver.settings import Numerics
+
+    assert s["config"]["numerics"]["source"] == Numerics().source  # the resolved default is recorded
     # 544 fluid + wall particles: auto keeps Jacobi; the list is not rebuilt every step
     assert s["config"]["numerics"]["preconditioner"] == "auto" and s["preconditioner"] == "jacobi"
     assert 1 <= s["neighbour_list_builds"] < 2 * s["steps"]

@@ -58,6 +58,36 @@ def _div_body(u, re, corrected):
     return body
 
 
+def _moment_body(re):
+    @ti.func
+    def body(i, j, rij, r, acc: ti.template()):
+        acc.C += weight(r, re) / (r * r) * rij.outer_product(rij)
+    return body
+
+
+def _pgrad_adj_body(p, minv, re):
+    @ti.func
+    def body(i, j, rij, r, acc: ti.template()):
+        acc.g += (weight(r, re) / (r * r)) * ((p[i] * minv[i] + p[j] * minv[j]) @ rij)
+    return body
+
+
+def _moment_nd_body(re):
+    @ti.func
+    def body(i, j, rij, r, acc: ti.template()):
+        w = weight(r, re)
+        acc.C += w / (r * r) * rij.outer_product(rij)
+        acc.s += w
+    return body
+
+
+def _nd_rate_body(u, re):
+    @ti.func
+    def body(i, j, rij, r, acc: ti.template()):
+        acc.s -= re * rij.dot(u[j] - u[i]) / (r * r * r)
+    return body
+
+
 def _min_body(phi):
     @ti.func
     def body(i, j, rij, r, acc: ti.template()):
@@ -93,11 +123,39 @@ def number_density(nb: ti.template(), i, re, mask: ti.template()):
 
 
 @ti.func
+def number_density_rate(nb: ti.template(), i, u: ti.template(), re, mask: ti.template()):
+    """Dn_i/Dt = sum_j dw/dr d|r_ij|/dt = -sum_j re (r_ij . u_ij) / |r_ij|^3 for w = re/r - 1
+    (u_ij = u_j - u_i): the exact rate of change of n_i (eq. (4)) under the velocities u, the
+    HS source's divergence (Khayyer & Gotoh 2009, Coastal Eng. 56, eq. 19)."""
+    acc = ti.Struct(s=0.0)
+    nb.for_each_neighbour(i, nb.state.x[i], re, mask, ti.static(_nd_rate_body(u, re)), acc)
+    return acc.s
+
+
+@ti.func
 def neighbour_count(nb: ti.template(), i, re, mask: ti.template()):
     """Number of neighbours within re (for the neighbour-count free-surface criterion)."""
     acc = ti.Struct(s=0)
     nb.for_each_neighbour(i, nb.state.x[i], re, mask, ti.static(_count_body()), acc)
     return acc.s
+
+
+@ti.func
+def moment_eigen_min(nb: ti.template(), i, re, mask: ti.template()):
+    """Smallest eigenvalue of d C_i / n_i, C_i = sum_j w_ij r_ij (x) r_ij / |r_ij|^2, n_i = sum_j w_ij.
+
+    Its trace is d whatever the spacing, so it measures the shape of the neighbourhood, not
+    its density: 1 on an isotropic one, about 0.74 on the flat free surface of a 2D lattice
+    (re = 2.1 l0), 0 without neighbours.  The free-surface criterion of Marrone et al. (2010,
+    Comput. Methods Appl. Mech. Engrg. 199) on the MPS moment matrix, without their scan cone."""
+    d = ti.static(nb.dim)
+    acc = ti.Struct(C=ti.Matrix.zero(float, d, d), s=0.0)
+    nb.for_each_neighbour(i, nb.state.x[i], re, mask, ti.static(_moment_nd_body(re)), acc)
+    out = 0.0
+    if acc.s > 0.0:
+        ev, _ = ti.sym_eig(acc.C * (d / acc.s))
+        out = ev.min()
+    return out
 
 
 @ti.func
@@ -180,6 +238,42 @@ def pressure_gradient(nb: ti.template(), i, p: ti.template(), re, n0, mask: ti.t
         inv, ok = moment_matrix_inverse(acc.C, n0, guard)
         out = inv @ acc.g / n0
     return out
+
+
+@ti.func
+def divergence_matrix(nb: ti.template(), i, re, n0, mask: ti.template(), corrected: ti.template(), guard):
+    """M_i of the divergence as :func:`divergence` takes it: (div u)_i = sum_j a_ij . (u_j - u_i),
+    a_ij = M_i r_ij w_ij / (n0 |r_ij|^2), with M_i = C_i^{-1} (corrected, guarded) or d I."""
+    d = ti.static(nb.dim)
+    out = ti.Matrix.identity(float, d) * d
+    if ti.static(corrected):
+        acc = ti.Struct(C=ti.Matrix.zero(float, d, d))
+        nb.for_each_neighbour(i, nb.state.x[i], re, mask, ti.static(_moment_body(re)), acc)
+        inv, ok = moment_matrix_inverse(acc.C, n0, guard)
+        out = inv
+    return out
+
+
+@ti.func
+def pressure_gradient_adjoint(nb: ti.template(), i, p: ti.template(), minv: ti.template(), re, n0,
+                              mask: ti.template()):
+    """The pressure gradient that is minus the adjoint of the PPE source's divergence
+    (:func:`divergence`, standard or corrected, eq. (22) with eq. (1) or (17)):
+
+        <grad p>_i = 1/n0 sum_j (p_i M_i + p_j M_j) r_ij w_ij / |r_ij|^2,
+
+    so that sum_i u_i . <grad p>_i = -sum_j p_j <div u>_j for any velocities: the pressure
+    work equals the work the divergence source asks for, and with the divergence source the
+    projection u = u* - dt/rho grad p cannot add kinetic energy while the MPS Laplacian is at
+    least half as stiff as div(grad) (it is about three times as stiff on a particle-scale
+    pressure spike, equal on smooth fields).  The pair term is symmetric in i and j times
+    r_ij: pressure forces between fluid particles are equal and opposite (momentum is
+    conserved); with standard M = d I it is the CMPS force (Khayyer & Gotoh 2008) without p-hat.
+    ``minv`` holds M of every particle that carries pressure (:func:`divergence_matrix`)."""
+    d = ti.static(nb.dim)
+    acc = ti.Struct(g=ti.Vector.zero(float, d))
+    nb.for_each_neighbour(i, nb.state.x[i], re, mask, ti.static(_pgrad_adj_body(p, minv, re)), acc)
+    return acc.g / n0
 
 
 @ti.func

@@ -17,6 +17,12 @@ Source terms ``b`` (``n*``, ``u*`` after the explicit step):
 * ``divergence`` (eq. (22)):      b = rho/dt div u*   (standard or corrected divergence)
 * ``mixed`` (Tanaka & Masunaga 2010, J. Comput. Phys. 229):
   b = rho/dt div u* - gamma rho/dt^2 (n* - n0)/n0  with a small gamma.
+* ``hs`` (higher-order source, Khayyer & Gotoh 2009, Coastal Eng. 56, eq. 19):
+  b = -rho/(n0 dt) Dn/Dt,  Dn/Dt = -sum_j re (r_ij . u*_ij)/|r_ij|^3 (the exact rate of n*)
+* ``ecs`` (HS + error-compensating source, Khayyer & Gotoh 2011, J. Comput. Phys. 230, eqs.
+  23-25): b = -rho/(n0 dt) (1 + |e|) Dn/Dt - |dt Dn/Dt / n0| rho/dt^2 e,  e = (n* - n0)/n0:
+  the pnd term switched on in proportion to the rate of compression, the rate term
+  reinforced in proportion to the density error (both taken at r*, u*).
 """
 import taichi as ti
 
@@ -56,6 +62,7 @@ class PressureSystem(backend.FieldOwner):
         self.lap_coef = 2.0 * self.dim / (p.lam_lap * p.n0_lap)
         self.beta_n0 = p.beta * p.n0_nd
         self.count_min = p.surface_count_min  # 0 disables the neighbour-count criterion
+        self.eigen_min = p.surface_eigen      # 0 disables the moment-matrix criterion
         self.rho = p.rho
         self.compressibility = p.compressibility
         self.guard = p.guard
@@ -78,7 +85,8 @@ class PressureSystem(backend.FieldOwner):
     # ---- free surface and diagonal -------------------------------------------------------
     @ti.kernel
     def mark_rows(self, dt: float):
-        """Free surface (n*_i < beta n0, or too few neighbours) and the operator diagonal."""
+        """Free surface (n*_i < beta n0, or too few neighbours, or a one-sided neighbourhood)
+        and the operator diagonal."""
         for i in range(self.capacity):
             k = self.state.kind[i]
             act = 0
@@ -90,6 +98,10 @@ class PressureSystem(backend.FieldOwner):
                 if ti.static(self.count_min > 0):
                     if operators.neighbour_count(self.nb, i, self.re_nd, M_ALL) < self.count_min:
                         surf = 1
+                if ti.static(self.eigen_min > 0):
+                    if k == FLUID and surf == 0:
+                        if operators.moment_eigen_min(self.nb, i, self.re_nd, M_ALL) < self.eigen_min:
+                            surf = 1
                 act = 1 - surf
             self.surface[i] = surf
             self.active[i] = act
@@ -266,12 +278,20 @@ class PressureSystem(backend.FieldOwner):
         for i in range(self.capacity):
             b = 0.0
             if self.active[i]:
-                if ti.static(mode != "pnd"):
-                    div = operators.divergence(self.nb, i, self.state.v, self.re_grad, self.n0_grad,
-                                               M_SOLVE, corrected, self.guard)
-                    b += self.rho / dt * div
-                if ti.static(mode != "divergence"):
-                    b -= gamma * self.rho / (dt * dt) * (self.state.n[i] - self.n0_nd) / self.n0_nd
+                if ti.static(mode in ("hs", "ecs")):
+                    rate = operators.number_density_rate(self.nb, i, self.state.v, self.re_nd, M_ALL)
+                    b -= self.rho / (self.n0_nd * dt) * rate
+                    if ti.static(mode == "ecs"):
+                        err = (self.state.n[i] - self.n0_nd) / self.n0_nd
+                        b -= ti.abs(err) * self.rho / (self.n0_nd * dt) * rate
+                        b -= ti.abs(dt * rate / self.n0_nd) * self.rho / (dt * dt) * err
+                else:
+                    if ti.static(mode != "pnd"):
+                        div = operators.divergence(self.nb, i, self.state.v, self.re_grad, self.n0_grad,
+                                                   M_SOLVE, corrected, self.guard)
+                        b += self.rho / dt * div
+                    if ti.static(mode != "divergence"):
+                        b -= gamma * self.rho / (dt * dt) * (self.state.n[i] - self.n0_nd) / self.n0_nd
             self.rhs[i] = -b
 
     # ---- the operator --------------------------------------------------------------------

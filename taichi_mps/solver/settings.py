@@ -16,9 +16,9 @@ from typing import List, Optional
 from ..errors import SettingError
 from ..options import spec
 
-SOURCES = ("pnd", "divergence", "mixed")
+SOURCES = ("pnd", "divergence", "mixed", "hs", "ecs")
 GRADIENTS = ("standard", "corrected")
-PRESSURE_GRADIENTS = ("standard", "corrected", "symmetric")
+PRESSURE_GRADIENTS = ("standard", "corrected", "symmetric", "adjoint")
 PRECONDITIONERS = ("auto", "jacobi", "ssor", "twolevel")
 POLICIES = ("stop", "warn")
 
@@ -50,15 +50,24 @@ class Numerics:
     surface_count_ratio: float = spec(0.0, kind=float, lo=0.0, hi=1.0,
                                       doc="also free surface below this fraction of the lattice's "
                                           "neighbour count; 0: off")
-    source: str = spec("pnd", kind=str, choices=SOURCES,
+    surface_eigen: float = spec(0.0, kind=float, lo=0.0, hi=1.0,
+                                doc="also free surface where the smallest eigenvalue of d C_i / n_i (C_i the "
+                                    "moment matrix over every neighbour within re_nd) is below this: a "
+                                    "one-sided neighbourhood however compressed (Marrone et al. 2010's "
+                                    "criterion without the scan cone; 1 inside, 0.74 on a flat 2D surface "
+                                    "of the lattice); 0: off")
+    source: str = spec("mixed", kind=str, choices=SOURCES,
                        doc="PPE source: pnd (eq. 21), divergence (eq. 22), mixed (divergence + "
-                           "gamma x pnd, Tanaka & Masunaga 2010)")
+                           "gamma x pnd, Tanaka & Masunaga 2010; the default, README: Validation), hs "
+                           "(Khayyer & Gotoh 2009: the exact rate of n), ecs (hs + the error-"
+                           "compensating terms of Khayyer & Gotoh 2011)")
     source_gradient: str = spec("corrected", kind=str, choices=GRADIENTS,
                                 doc="gradient in the source's divergence: standard (eq. 1) or corrected (eq. 17)")
-    pressure_gradient: str = spec("standard", kind=str, choices=PRESSURE_GRADIENTS,
+    pressure_gradient: str = spec("corrected", kind=str, choices=PRESSURE_GRADIENTS,
                                   doc="pressure force: standard (eq. 1) or corrected (eq. 17), both on p - "
                                       "p-hat_i; symmetric: the antisymmetric CMPS pair form (Khayyer & Gotoh "
-                                      "2008), momentum-conserving")
+                                      "2008), momentum-conserving; adjoint: minus the adjoint of the source's "
+                                      "divergence (energy-consistent with it, momentum-conserving)")
     gamma: Optional[float] = spec(None, kind=float, lo=0.0, hi=1.0, optional=True,
                                   doc="relaxation of the pnd term; default 0.2 (pnd) / 0.05 (mixed)")
     compressibility: float = spec(0.0, kind=float, lo=0.0, hi=1.0,
@@ -67,9 +76,13 @@ class Numerics:
     cg_tol: Optional[float] = spec(None, kind=float, lo=0.0, lo_open=True, hi=1.0, optional=True,
                                    doc="relative residual of the pressure solve; default 1e-9 (f64) / 1e-5 (f32, whose true residual bottoms out near 5e-6)")
     cg_max_iter: int = spec(2000, kind=int, lo=1, hi=10**7, doc="iterations per pressure solve")
-    guard: float = spec(1.0e-3, kind=float, lo=0.0, hi=1.0,
-                        doc="det C / (tr C/d)^d below which the corrected gradient (eq. 17) "
-                            "falls back to the standard one (eq. 1)")
+    guard: float = spec(0.99, kind=float, lo=0.0, hi=1.0,
+                        doc="det C / (tr C/d)^d below which the corrected gradient (eq. 17; source "
+                            "divergence and pressure force) falls back to the standard one (eq. 1). "
+                            "The default keeps the correction to nearly isotropic neighbourhoods: in "
+                            "one-sided ones (free surface, surge front) the corrected force creates "
+                            "energy (dam break: +2.8% of the releasable energy at 1e-3, +1.6% at 0.9, "
+                            "+0.11% at 0.99)")
     pair_weights: bool = spec(True, kind=bool,
                               doc="store PPE weights per pair: ~5x faster CG in 3D, ~2.4 KB/particle")
     skin: float = spec(0.3, kind=float, lo=0.0, hi=2.0, param="skin_ratio",
@@ -83,11 +96,21 @@ class Numerics:
                                    "particles (below, Jacobi's few iterations are cheaper), else jacobi")
     ssor_omega: float = spec(1.7, kind=float, lo=0.0, lo_open=True, hi=2.0, hi_open=True,
                              doc="SSOR relaxation factor")
+    shifting: bool = spec(False, kind=bool,
+                          doc="particle shifting after the correction: Lind et al. (2012) with the "
+                              "OPS free-surface treatment (Khayyer et al. 2017), velocity re-interpolated "
+                              "(solver/shifting.py)")
+    shifting_coefficient: float = spec(2.0, kind=float, lo=0.0, lo_open=True, hi=20.0,
+                                       doc="A of the shift dr = -A l0 |u| dt grad C (Lind's D = A h |u| dt)")
+    shifting_max: float = spec(0.2, kind=float, lo=0.0, lo_open=True, hi=1.0,
+                               doc="largest shift per step, in l0")
     collision: bool = spec(True, kind=bool,
                            doc="Koshizuka's collision model (without it a spray particle landing on a wall "
                                "can penetrate it and blow the step up)")
-    collision_ratio: float = spec(0.5, kind=float, lo=0.0, lo_open=True, hi=1.0,
-                                  doc="collision distance, in l0")
+    collision_ratio: float = spec(0.8, kind=float, lo=0.0, lo_open=True, hi=1.0,
+                                  doc="collision distance, in l0 (at 0.5 the default method blows up "
+                                      "where the reflected wave plunges in dam_break_2d; 0.7 and 0.8 "
+                                      "complete it, 0.8 is the default)")
     restitution: float = spec(0.2, kind=float, lo=0.0, hi=1.0, doc="collision restitution coefficient")
 
 

@@ -29,6 +29,7 @@ from ..state import FLUID, WALL, ParticleState
 from .health import HealthCheck, HealthReport
 from .params import SolverParams
 from .pressure import PressureSystem
+from .shifting import Shifting
 from .step import StepKernels
 from .stepping import TimeStepper
 from .undo import StateBuffer
@@ -61,10 +62,12 @@ class Workers:
     nlist: NeighbourList
     ppe: PressureSystem
     kernels: StepKernels
+    shifting: Optional[Shifting] = None
 
     def release(self):
-        for obj in (self.kernels, self.ppe, self.nlist):
-            obj.release()
+        for obj in (self.shifting, self.kernels, self.ppe, self.nlist):
+            if obj is not None:
+                obj.release()
 
 
 class Simulation:
@@ -120,9 +123,9 @@ class Simulation:
         if self.workers is not None:
             self.workers.release()
         nlist = NeighbourList(self.state, self.grid, self.radius, entries)
-        self.workers = Workers(nlist=nlist,
-                               ppe=PressureSystem(self.state, self.grid, nlist, p, store_weights=p.pair_weights),
-                               kernels=StepKernels(self.state, nlist, p))
+        ppe = PressureSystem(self.state, self.grid, nlist, p, store_weights=p.pair_weights)
+        self.workers = Workers(nlist=nlist, ppe=ppe, kernels=StepKernels(self.state, nlist, p),
+                               shifting=Shifting(self.state, nlist, ppe.surface, p) if p.shifting else None)
         self._make_solver(self.coarse.band_entries if self.coarse is not None else None)
 
     # the current workers, for accessors, benchmarks and tests (the step reads self.workers)
@@ -260,6 +263,8 @@ class Simulation:
         if p.clamp_negative:
             w.kernels.clamp_negative()
         w.kernels.correct(dt)
+        if w.shifting is not None:
+            w.shifting.shift(dt)
         mark("pressure_gradient")
         health = self.health.check(dt)
         removed += health.leaked

@@ -38,6 +38,8 @@ class StepKernels(backend.FieldOwner):
         self.guard = p.guard
         self.corrected_force = p.pressure_gradient == "corrected"
         self.symmetric_force = p.pressure_gradient == "symmetric"
+        self.adjoint_force = p.pressure_gradient == "adjoint"
+        self.adjoint_corrected = p.source_gradient == "corrected"
         self.coll_dist = p.collision_ratio * p.l0
         self.restitution = p.restitution
         fb = self._open_fields()
@@ -46,6 +48,9 @@ class StepKernels(backend.FieldOwner):
         if self.symmetric_force:
             self.p_hat = ti.field(float)
             fb.dense(ti.i, self.capacity).place(self.p_hat)
+        if self.adjoint_force:
+            self.minv = ti.Matrix.field(self.dim, self.dim, float)
+            fb.dense(ti.i, self.capacity).place(self.minv)
         self.vmax = ti.field(float)
         fb.place(self.vmax)
         self._close_fields()
@@ -75,7 +80,9 @@ class StepKernels(backend.FieldOwner):
                 n = rij / r
                 approach = (self.state.v[i] - self.state.v[j]).dot(n)
                 if approach > 0.0:
-                    # equal masses share the impulse; a wall or dummy is immovable
+                    # share = m_j / (m_i + m_j) of the normal impulse: 1/2 between equal fluid
+                    # masses; 1 against a wall or dummy, which is immovable (infinite mass), so a
+                    # particle hitting a wall reverses with restitution e as it would off a plane
                     share = 0.5 if self.state.kind[j] == FLUID else 1.0
                     acc.dv -= share * (1.0 + e) * approach * n
         return body
@@ -83,7 +90,11 @@ class StepKernels(backend.FieldOwner):
     @ti.kernel
     def collision(self, dt: float):
         """Koshizuka's collision model: pairs closer than alpha*l0 that approach exchange
-        normal momentum with restitution e (velocities from the pre-collision state)."""
+        normal momentum with restitution e (velocities from the pre-collision state):
+
+            dv_i = -sum_j m_j/(m_i + m_j) (1 + e) max(0, (u_i - u_j) . n_ij) n_ij,  n_ij = (r_j - r_i)/|r_j - r_i|
+
+        with m_j/(m_i + m_j) = 1/2 for fluid neighbours and 1 for walls (fixed, infinite mass)."""
         for i in range(self.capacity):
             dv = ti.Vector.zero(float, self.dim)
             if self.state.kind[i] == FLUID:
@@ -114,8 +125,9 @@ class StepKernels(backend.FieldOwner):
 
     @ti.kernel
     def correct(self, dt: float):
-        """u' = -dt/rho grad p (standard eq. (1), corrected eq. (17), both with p-hat, or the
-        antisymmetric CMPS form); u = u* + u'; r = r* + dt u'."""
+        """u' = -dt/rho grad p (standard eq. (1), corrected eq. (17), both with p-hat, the
+        antisymmetric CMPS form, or minus the adjoint of the source's divergence); u = u* + u';
+        r = r* + dt u'."""
         if ti.static(self.symmetric_force):
             for i in range(self.capacity):
                 ph = 0.0
@@ -123,11 +135,22 @@ class StepKernels(backend.FieldOwner):
                 if k == FLUID or k == WALL:
                     ph = operators.neighbourhood_min(self.nb, i, self.state.p, self.re_grad, M_SOLVE)
                 self.p_hat[i] = ph
+        if ti.static(self.adjoint_force):
+            for i in range(self.capacity):
+                k = self.state.kind[i]
+                m = ti.Matrix.zero(float, self.dim, self.dim)
+                if k == FLUID or k == WALL:
+                    m = operators.divergence_matrix(self.nb, i, self.re_grad, self.n0_grad, M_SOLVE,
+                                                    self.adjoint_corrected, self.guard)
+                self.minv[i] = m
         for i in range(self.capacity):
             a = ti.Vector.zero(float, self.dim)
             if self.state.kind[i] == FLUID:
                 g = ti.Vector.zero(float, self.dim)
-                if ti.static(self.symmetric_force):
+                if ti.static(self.adjoint_force):
+                    g = operators.pressure_gradient_adjoint(self.nb, i, self.state.p, self.minv, self.re_grad,
+                                                            self.n0_grad, M_SOLVE)
+                elif ti.static(self.symmetric_force):
                     g = operators.pressure_gradient_symmetric(self.nb, i, self.state.p, self.p_hat, self.re_grad,
                                                               self.n0_grad, M_SOLVE)
                 else:

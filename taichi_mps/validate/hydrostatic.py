@@ -9,7 +9,13 @@ Cases (same tank, resolution and dt):
 * case 3c -- case 3 with the corrected gradient in the pressure force as well
 * case 4  -- mixed source (divergence corrected + pnd gamma = 0.05), corrected force (the
              default before the energy budget showed it creates energy in dam breaks)
-* default -- the package default (pnd source, gamma = 0.2, standard force)
+* pnd-std -- pnd source (gamma = 0.2), standard gradients: classical MPS, the energy-safe
+             default of the stop before (noisy: README, Validation)
+* default -- the package default: case 4 with the correction kept to nearly isotropic
+             neighbourhoods (guard 0.99) and the collision distance at 0.8 l0
+
+Cases 1-4 and pnd-std run with the collision distance (0.5 l0) and guard (1e-3) they were
+measured with.
 
 Table (over the last half of the run): mean, std, drift and min/max of p/rho g H at the
 bottom-centre wall particle; mean surface error in l0 (highest particle, and the median of
@@ -24,16 +30,21 @@ from ..scene.schema import Probe, load_scene
 from .report import Report
 from .runs import run_scene
 
+# The paper's cases and the earlier defaults as they were measured: Koshizuka's collision at
+# 0.5 l0 and the corrected gradient wherever its guard (1e-3) admits it.
+LEGACY = ["numerics.collision_ratio=0.5", "numerics.guard=0.001"]
 CASES = {
-    "case 1": ["numerics.source=pnd", "numerics.gamma=1.0", "numerics.pressure_gradient=standard"],
+    "case 1": ["numerics.source=pnd", "numerics.gamma=1.0", "numerics.pressure_gradient=standard"] + LEGACY,
     "case 2": ["numerics.source=divergence", "numerics.source_gradient=standard",
-               "numerics.pressure_gradient=standard"],
+               "numerics.pressure_gradient=standard"] + LEGACY,
     "case 3": ["numerics.source=divergence", "numerics.source_gradient=corrected",
-               "numerics.pressure_gradient=standard"],
+               "numerics.pressure_gradient=standard"] + LEGACY,
     "case 3c": ["numerics.source=divergence", "numerics.source_gradient=corrected",
-                "numerics.pressure_gradient=corrected"],
+                "numerics.pressure_gradient=corrected"] + LEGACY,
     "case 4": ["numerics.source=mixed", "numerics.gamma=0.05", "numerics.source_gradient=corrected",
-               "numerics.pressure_gradient=corrected"],
+               "numerics.pressure_gradient=corrected"] + LEGACY,
+    "pnd-std": ["numerics.source=pnd", "numerics.gamma=0.2", "numerics.source_gradient=standard",
+                "numerics.pressure_gradient=standard"] + LEGACY,
     "default": [],
 }
 

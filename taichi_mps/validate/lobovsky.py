@@ -19,15 +19,17 @@ from .runs import run_scene
 H = 0.3
 G = 9.81
 GAUGES = {"H1": "1_2", "H2": "2_3", "H3": "3_3", "H4": "4_4"}
+LEGACY = ["numerics.collision_ratio=0.5", "numerics.guard=0.001"]  # as the earlier cases were measured
 CASES = {
-    "case 1 (default: pnd, gamma 0.2, standard force)": ["numerics.source=pnd", "numerics.gamma=0.2",
-                                               "numerics.pressure_gradient=standard",
-                                               "numerics.source_gradient=standard"],
+    "default (mixed, corrected, guard 0.99, collision 0.8 l0)": [],
+    "case 1 (pnd, gamma 0.2, standard force: the previous default)": [
+        "numerics.source=pnd", "numerics.gamma=0.2", "numerics.pressure_gradient=standard",
+        "numerics.source_gradient=standard"] + LEGACY,
     "case 1c (pnd, gamma 0.2, corrected force)": ["numerics.source=pnd", "numerics.gamma=0.2",
-                                                 "numerics.pressure_gradient=corrected"],
-    "case 4 (mixed, corrected)": ["numerics.source=mixed", "numerics.gamma=0.05",
-                                          "numerics.source_gradient=corrected",
-                                          "numerics.pressure_gradient=corrected"],
+                                                 "numerics.pressure_gradient=corrected"] + LEGACY,
+    "case 4 (mixed, corrected, guard 1e-3, collision 0.5 l0)": [
+        "numerics.source=mixed", "numerics.gamma=0.05", "numerics.source_gradient=corrected",
+        "numerics.pressure_gradient=corrected"] + LEGACY,
 }
 T_RMS = 5.0
 IMPACT = 0.5
@@ -91,7 +93,7 @@ def metrics(cols, levels, exp_imp):
 
 def run(out_dir, execute, quick=False, plots=True, cases=None, reuse=False):
     """``execute(scene, run_dir) -> summary`` runs one case (see :mod:`taichi_mps.validate`);
-    ``cases``: labels ("case 1", "case 1c", "case 4") to run, default all; ``reuse``:
+    ``cases``: labels ("default", "case 1", "case 1c", "case 4") to run, default all; ``reuse``:
     read finished runs with the same configuration instead of rerunning them."""
     rep = Report(out_dir, "Lobovsky et al. (2014) dam break, H = 0.3 m")
     levels_file, press_file = reference_files()

@@ -76,19 +76,25 @@ def run(out_dir, execute, quick=False, plots=True, reuse=False):
                + [f"{m['p1_peak_t']:.3f}", f"{m['p1_peak_t_exp']:.3f}", f"{100 * m['p1_peak_error']:+.1f}%",
                   f"{100 * m['energy_growth_max']:+.2f}%"]])
     if plots:
-        plt = rep.pyplot()
-        if plt is not None:
-            fig, axes = plt.subplots(5, 1, figsize=(7, 11), dpi=110, sharex=True)
-            for ax, (g, col) in zip(axes, GAUGES.items()):
-                ax.plot(exp["t_s"], exp[col], "k-", lw=0.8, label="experiment")
-                ax.plot(cols["t"], cols[g], lw=1.2, label="taichi_mps")
-                ax.set_ylabel(f"{g} [m]")
-            axes[-1].plot(exp["t_s"], exp["P1_Pa"], "k-", lw=0.5, label="experiment")
-            axes[-1].plot(cols["t"], cols["P1"], lw=1.0, label="taichi_mps")
-            axes[-1].set_ylabel("P1 [Pa]")
-            axes[-1].set_xlabel("t [s]")
-            axes[0].legend(fontsize=8)
-            rep.figure(fig, "spheric2.png", "SPHERIC test 2: water heights and P1, run vs experiment")
-            plt.close(fig)
+        plot(rep, cols, exp)
     rep.write()
     return rep, m
+
+
+def plot(rep, cols, exp):
+    """Heights H1-H4 and P1 of a run (probes.csv columns) against the experiment."""
+    plt = rep.pyplot()
+    if plt is None:
+        return
+    fig, axes = plt.subplots(5, 1, figsize=(7, 11), dpi=110, sharex=True)
+    for ax, (g, col) in zip(axes, GAUGES.items()):
+        ax.plot(exp["t_s"], exp[col], "k-", lw=0.8, label="experiment")
+        ax.plot(cols["t"], cols[g], lw=1.2, label="taichi_mps")
+        ax.set_ylabel(f"{g} [m]")
+    axes[-1].plot(exp["t_s"], exp["P1_Pa"], "k-", lw=0.5, label="experiment")
+    axes[-1].plot(cols["t"], cols["P1"], lw=1.0, label="taichi_mps")
+    axes[-1].set_ylabel("P1 [Pa]")
+    axes[-1].set_xlabel("t [s]")
+    axes[0].legend(fontsize=8)
+    rep.figure(fig, "spheric2.png", "SPHERIC test 2: water heights and P1, run vs experiment")
+    plt.close(fig)

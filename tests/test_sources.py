@@ -1,0 +1,75 @@
+"""PPE source terms against independent references: the HS rate of the number density
+against a finite difference of n itself, and the ECS terms' switching."""
+import numpy as np
+import pytest
+
+from taichi_mps.solver.params import SolverParams
+from taichi_mps.solver.simulation import Simulation
+from taichi_mps.state import FLUID
+
+
+def _block(dim, seed, l0=0.1, jitter=0.15, scale=1.0):
+    rng = np.random.default_rng(seed)
+    side = 9 if dim == 2 else 6
+    g = np.stack(np.meshgrid(*[np.arange(side)] * dim, indexing="ij"), -1).reshape(-1, dim) * l0 * scale
+    return g + rng.uniform(-jitter, jitter, g.shape) * l0, rng
+
+
+def _number_density(x, re):
+    """n_i = sum_{j != i} (re/r - 1) for r < re, brute force in float64."""
+    r = np.sqrt(((x[:, None] - x[None]) ** 2).sum(-1))
+    w = np.where((r > 0) & (r < re), re / np.where(r > 0, r, 1.0) - 1.0, 0.0)
+    return w.sum(1)
+
+
+def _source_b(x, v, dim, l0, dt, source):
+    """b_i of the PPE (lap p = b) on active rows, and the active mask."""
+    p = SolverParams(dim=dim, l0=l0, source=source, nu=0.0)
+    sim = Simulation(x, np.full(len(x), FLUID), p, [-1.0] * dim, [2.0] * dim)
+    sim.rebuild_neighbours()
+    sim.state.v.from_numpy(v)
+    sim.kernels.number_density()
+    sim.ppe.mark_rows(dt)
+    sim.ppe.source(dt, source, True, p.gamma)
+    n = len(x)
+    b = -sim.ppe.rhs.to_numpy()[:n]
+    active = sim.ppe.active.to_numpy()[:n].astype(bool)
+    n0 = p.n0_nd
+    sim.release()
+    return b, active, n0
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_hs_source_is_the_exact_rate_of_the_number_density(dim, precision):
+    """b_HS = -rho/(n0 dt) Dn/Dt with Dn/Dt the time derivative of n_i(t) = sum w(|r_ij(t)|)
+    under r(t) = r + t u: checked against a central difference of a brute-force n (float64)."""
+    l0, dt, rho, h = 0.1, 1e-3, 1000.0, 1e-6
+    x, rng = _block(dim, 3)
+    v = rng.normal(size=x.shape)
+    b, active, n0 = _source_b(x, v, dim, l0, dt, "hs")
+    re = 2.1 * l0
+    rate_fd = (_number_density(x + h * v, re) - _number_density(x - h * v, re)) / (2 * h)
+    want = -rho / (n0 * dt) * rate_fd
+    assert active.sum() > 0.2 * len(x)
+    tol = 1e-6 if precision == "f64" else 1e-4
+    assert np.allclose(b[active], want[active], rtol=tol, atol=tol * np.abs(want).max())
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_ecs_is_off_at_rest_and_stronger_than_hs_under_compression(dim, f64):
+    """At rest on a compressed block the pnd source pushes (b != 0) but HS and ECS are zero
+    (the ECS pnd term is weighted by |dt Dn/Dt|/n0); under a uniform compression u = -c x
+    ECS adds to HS on every active row (same sign, larger magnitude)."""
+    l0, dt = 0.1, 1e-3
+    x, _ = _block(dim, 4, jitter=0.0, scale=0.97)
+    zero = np.zeros_like(x)
+    b_pnd, active, _ = _source_b(x, zero, dim, l0, dt, "pnd")
+    assert np.abs(b_pnd[active]).min() > 0
+    for source in ("hs", "ecs"):
+        b, active, _ = _source_b(x, zero, dim, l0, dt, source)
+        assert np.abs(b[active]).max() == 0.0, source
+    u = -0.5 * (x - x.mean(0))
+    b_hs, active, _ = _source_b(x, u, dim, l0, dt, "hs")
+    b_ecs, _, _ = _source_b(x, u, dim, l0, dt, "ecs")
+    assert (b_hs[active] < 0).all()                      # compression: lap p < 0, p > 0
+    assert (b_ecs[active] < b_hs[active]).all()
