@@ -6,9 +6,10 @@ process, alternating (the only comparison this VM's 2x run-to-run swings allow).
 Case: ``bench``'s mpsbasic_2d (MPS-Basic's dam break and dt) at ``--l0``, its numerics but
 the method of each row:
 
-* previous: pnd source (gamma 0.2), standard gradients, guard 1e-3, collision 0.5 l0;
+* previous: pnd source (gamma 0.2), standard gradients, guard 1e-3, collision 0.5 l0, no
+  shifting;
 * default: the package default (solver/settings.py: mixed source, corrected divergence and
-  force, guard 0.99, collision 0.8 l0).
+  force, guard 0.99, collision 0.8 l0, shifting with A = 0.5).
 
 Prints ms/step and CG iterations per step for every round, then the ratio of the means.
 """
@@ -17,7 +18,7 @@ import argparse
 from taichi_mps import backend
 
 PREVIOUS = dict(source="pnd", gamma=0.2, source_gradient="standard", pressure_gradient="standard",
-                collision_ratio=0.5, guard=1e-3)
+                collision_ratio=0.5, guard=1e-3, shifting=False, shifting_coefficient=2.0)
 
 
 def main():

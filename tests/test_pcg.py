@@ -245,6 +245,13 @@ def test_convergence_is_declared_on_the_true_residual(precision):
     sim = Simulation(x, kind, p.with_(preconditioner="jacobi"), lo, hi)
     dt = 1e-3
     sim.step(dt)
+    # the system of the positions the step ended at (the step's own PPE was built before
+    # its correction and shifting moved the particles), compared with assemble() below
+    sim.rebuild_neighbours()
+    sim.kernels.number_density()
+    sim.ppe.mark_rows(dt)
+    sim.ppe.anchor()
+    sim.ppe.source(dt, "pnd", False, p.gamma)
     tol = 1e-5 if precision == "f32" else 1e-10
     sim.state.p.fill(0)
     info = sim.pcg.solve(sim.ppe, sim.state.p, sim.ppe.rhs, tol, 5000)

@@ -96,12 +96,13 @@ class Numerics:
                                    "particles (below, Jacobi's few iterations are cheaper), else jacobi")
     ssor_omega: float = spec(1.7, kind=float, lo=0.0, lo_open=True, hi=2.0, hi_open=True,
                              doc="SSOR relaxation factor")
-    shifting: bool = spec(False, kind=bool,
+    shifting: bool = spec(True, kind=bool,
                           doc="particle shifting after the correction: Lind et al. (2012) with the "
                               "OPS free-surface treatment (Khayyer et al. 2017), velocity re-interpolated "
                               "(solver/shifting.py)")
-    shifting_coefficient: float = spec(2.0, kind=float, lo=0.0, lo_open=True, hi=20.0,
-                                       doc="A of the shift dr = -A l0 |u| dt grad C (Lind's D = A h |u| dt)")
+    shifting_coefficient: float = spec(0.5, kind=float, lo=0.0, lo_open=True, hi=20.0,
+                                       doc="A of the shift dr = -A l0 |u| dt grad C (Lind's D = A h |u| dt; "
+                                           "Lind's A = 2 blew the default up in dam_break_2d at 0.23 s)")
     shifting_max: float = spec(0.2, kind=float, lo=0.0, lo_open=True, hi=1.0,
                                doc="largest shift per step, in l0")
     collision: bool = spec(True, kind=bool,

@@ -7,6 +7,7 @@ Nakaza §2(2)).  The :class:`~taichi_mps.simulation.Simulation` calls them in or
 4. PPE (:mod:`pressure`) and its solve (:mod:`linalg`)
 5. :meth:`StepKernels.clamp_negative`   p = max(p, 0)
 6. :meth:`StepKernels.correct`    eqs. (9), (10): u' = -dt/rho grad p, u = u* + u', r = r* + dt u'
+7. particle shifting (:mod:`.shifting`), when ``numerics.shifting`` is on
 
 Only FLUID particles move; walls and dummies are fixed (zero velocity, no-slip).
 """
