@@ -239,12 +239,22 @@ def _start(tmp_path, *args):
                             stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env)
 
 
-def test_ctrl_c_during_start_up_exits_130_cleanly(tmp_path):
-    proc = _start(tmp_path, "--out", str(tmp_path / "o"))
-    time.sleep(0.5)  # inside imports / initialisation
+@pytest.mark.parametrize("inherited", ["default", "ignored"])
+def test_ctrl_c_during_start_up_exits_130_cleanly(tmp_path, inherited):
+    """Inside the imports / initialisation (0.5 s), also when the process was started with
+    SIGINT ignored, as a shell starts background jobs (the signal was lost then and the run
+    went on to completion).  (Earlier than the package's first line -- the interpreter's own
+    start-up -- nothing of ours can catch it.)"""
+    delay = 0.5
+    pre = (lambda: signal.signal(signal.SIGINT, signal.SIG_IGN)) if inherited == "ignored" else None
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen([sys.executable, "-m", "taichi_mps", str(tiny(tmp_path)), "--no-render", "--out",
+                             str(tmp_path / "o")], stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                            env=env, preexec_fn=pre)
+    time.sleep(delay)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130, err
+    assert proc.returncode == 130, err[-2000:]
     assert "Traceback" not in err
 
 

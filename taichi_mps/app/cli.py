@@ -153,7 +153,8 @@ def main(argv=None):
     argv = list(sys.argv[1:] if argv is None else argv)
     old = {}
     if threading_main():
-        for name in ("SIGTERM", "SIGHUP"):
+        # SIGINT too, explicitly: one started in the background by a shell inherits it ignored
+        for name in ("SIGINT", "SIGTERM", "SIGHUP"):
             if hasattr(signal, name):
                 old[name] = signal.signal(getattr(signal, name), _raise_interrupted)
     try:
