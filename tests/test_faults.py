@@ -241,17 +241,17 @@ def _start(tmp_path, *args):
 
 @pytest.mark.parametrize("inherited", ["default", "ignored"])
 def test_ctrl_c_during_start_up_exits_130_cleanly(tmp_path, inherited):
-    """Inside the imports / initialisation (0.5 s), also when the process was started with
-    SIGINT ignored, as a shell starts background jobs (the signal was lost then and the run
-    went on to completion).  (Earlier than the package's first line -- the interpreter's own
-    start-up -- nothing of ours can catch it.)"""
-    delay = 0.5
+    """Ctrl-C once the package runs (Taichi's banner, printed on its import, is the marker:
+    the scene, ti.init and the particles come after it), also when the process was started
+    with SIGINT ignored, as a shell starts background jobs (the signal was lost then and the
+    run went on to completion).  Before the package's first line nothing of ours can see it."""
     pre = (lambda: signal.signal(signal.SIGINT, signal.SIG_IGN)) if inherited == "ignored" else None
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.Popen([sys.executable, "-m", "taichi_mps", str(tiny(tmp_path)), "--no-render", "--out",
                              str(tmp_path / "o")], stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
                             env=env, preexec_fn=pre)
-    time.sleep(delay)
+    first = proc.stdout.readline()
+    assert first.startswith("[Taichi]"), first
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err[-2000:]

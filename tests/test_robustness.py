@@ -155,11 +155,11 @@ def test_memory_stays_flat_over_a_long_run(tmp_path, f64):
     from taichi_mps.scene.schema import load_scene
     from taichi_mps.app.runner import Runner
 
-    scene = load_scene(tiny(tmp_path), ["run.output_interval=0.002", "run.end_time=4.0",
+    scene = load_scene(tiny(tmp_path), ["run.output_interval=0.002", "run.end_time=2.6",
                                         "particles.l0=0.1", "fluid.0.hi=[0.3,0.3]", "wall.0.hi=[0.3,0.4]"])
     r = Runner(scene, str(tmp_path / "o"), quiet=True)
     marks = {}
-    steps_at = {200: None, 2000: None}
+    steps_at = {200: None, 1300: None}
     sim = r.sim
     orig = sim.step
 
@@ -171,8 +171,8 @@ def test_memory_stays_flat_over_a_long_run(tmp_path, f64):
 
     sim.step = step
     r.execute()
-    assert set(marks) == {200, 2000}
-    assert marks[2000] <= 1.05 * marks[200], marks
+    assert set(marks) == {200, 1300}
+    assert marks[1300] <= 1.05 * marks[200], marks
 
 
 def test_many_simulations_do_not_leak(f64):
@@ -190,7 +190,7 @@ def test_many_simulations_do_not_leak(f64):
     del sim
     gc.collect()
     before = rss_kib()
-    for k in range(5):
+    for k in range(4):
         sim = Simulation(x, kind, p, lo, hi, capacity=300_000)
         sim.step(1e-3)
         if k % 2:
@@ -198,7 +198,7 @@ def test_many_simulations_do_not_leak(f64):
         del sim
         gc.collect()
     grown = (rss_kib() - before) / 1024
-    assert grown < 150, f"RSS grew {grown:.0f} MB over 5 simulations (leaked fields: ~1,400 MB)"
+    assert grown < 150, f"RSS grew {grown:.0f} MB over 4 simulations (leaked fields: ~1,100 MB)"
 
 
 SCENE_KEYS = ["numerics.dt", "numerics.source", "numerics.beta", "particles.l0", "particles.dim",

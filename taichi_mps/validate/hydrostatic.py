@@ -15,7 +15,7 @@ Cases (same tank, resolution and dt):
              neighbourhoods (guard 0.99) and the collision distance at 0.8 l0
 
 Cases 1-4 and pnd-std run with the collision distance (0.5 l0) and guard (1e-3) they were
-measured with.
+measured with, without particle shifting.
 
 Table (over the last half of the run): mean, std, drift and min/max of p/rho g H at the
 bottom-centre wall particle; mean surface error in l0 (highest particle, and the median of
@@ -31,8 +31,8 @@ from .report import Report
 from .runs import run_scene
 
 # The paper's cases and the earlier defaults as they were measured: Koshizuka's collision at
-# 0.5 l0 and the corrected gradient wherever its guard (1e-3) admits it.
-LEGACY = ["numerics.collision_ratio=0.5", "numerics.guard=0.001"]
+# 0.5 l0, the corrected gradient wherever its guard (1e-3) admits it, no particle shifting.
+LEGACY = ["numerics.collision_ratio=0.5", "numerics.guard=0.001", "numerics.shifting=false"]
 CASES = {
     "case 1": ["numerics.source=pnd", "numerics.gamma=1.0", "numerics.pressure_gradient=standard"] + LEGACY,
     "case 2": ["numerics.source=divergence", "numerics.source_gradient=standard",
