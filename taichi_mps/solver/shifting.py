@@ -28,7 +28,7 @@ import taichi as ti
 from .. import backend
 from ..mps.operators import moment_matrix_inverse
 from ..mps.weights import weight
-from ..state import FLUID, M_ALL, M_FLUID
+from ..state import FLUID, M_ALL
 
 ANTI_CLUSTER_R = 0.2
 ANTI_CLUSTER_N = 4
@@ -54,40 +54,38 @@ class Shifting(backend.FieldOwner):
         fb.dense(ti.i, self.capacity).place(self.dr, self.du)
         self._close_fields()
 
-    def _shift_body(self):
+    def _body(self):
         re = self.re
         w_l0 = self.w_l0
 
         @ti.func
         def body(i, j, rij, r, acc: ti.template()):
             w = weight(r, re)
-            base = w / (r * r) * rij
+            wr = w / (r * r)
+            base = wr * rij
             acc.m += base
             acc.g += (1.0 + ANTI_CLUSTER_R * (w / w_l0) ** ANTI_CLUSTER_N) * base
-            if self.state.kind[j] == FLUID and self.surface[j] != 0:
-                acc.near = 1
-        return body
-
-    def _grad_body(self):
-        re = self.re
-
-        @ti.func
-        def body(i, j, rij, r, acc: ti.template()):
-            wr = weight(r, re) / (r * r)
-            acc.S += wr * rij.outer_product(self.state.v[j] - self.state.v[i])
-            acc.C += wr * rij.outer_product(rij)
+            if self.state.kind[j] == FLUID:
+                if self.surface[j] != 0:
+                    acc.near = 1
+                # the velocity gradient over the fluid's own velocity field: wall particles
+                # carry u = 0 (no-slip for the viscous term), which would read as a shear
+                # layer and brake every particle shifted towards a wall
+                acc.S += wr * rij.outer_product(self.state.v[j] - self.state.v[i])
+                acc.C += wr * rij.outer_product(rij)
         return body
 
     @ti.kernel
     def compute(self, dt: float):
-        """dr_i and du_i of every fluid particle (nothing moves yet)."""
+        """dr_i and du_i of every fluid particle (nothing moves yet), in one neighbour pass."""
         d = ti.static(self.dim)
         for i in range(self.capacity):
             dr = ti.Vector.zero(float, d)
             du = ti.Vector.zero(float, d)
             if self.state.kind[i] == FLUID and self.state.n[i] >= SPRAY_RATIO * self.n0:
-                acc = ti.Struct(m=ti.Vector.zero(float, d), g=ti.Vector.zero(float, d), near=0)
-                self.nb.for_each_neighbour(i, self.state.x[i], self.re, M_ALL, ti.static(self._shift_body()), acc)
+                acc = ti.Struct(m=ti.Vector.zero(float, d), g=ti.Vector.zero(float, d), near=0,
+                                S=ti.Matrix.zero(float, d, d), C=ti.Matrix.zero(float, d, d))
+                self.nb.for_each_neighbour(i, self.state.x[i], self.re, M_ALL, ti.static(self._body()), acc)
                 speed = self.state.v[i].norm()
                 dr = -self.coef * self.l0 * speed * dt * (d / self.n0) * acc.g
                 if self.surface[i] != 0 or acc.near != 0:
@@ -100,14 +98,8 @@ class Shifting(backend.FieldOwner):
                 size = dr.norm()
                 if size > self.max_shift:
                     dr *= self.max_shift / size
-                acc2 = ti.Struct(S=ti.Matrix.zero(float, d, d), C=ti.Matrix.zero(float, d, d))
-                # the fluid's own velocity field: wall particles carry u = 0 (no-slip for the
-                # viscous term), which would read as a shear layer and brake every particle
-                # shifted towards a wall
-                self.nb.for_each_neighbour(i, self.state.x[i], self.re, M_FLUID, ti.static(self._grad_body()),
-                                           acc2)
-                inv, ok = moment_matrix_inverse(acc2.C, self.n0, self.guard)
-                du = (inv @ acc2.S).transpose() @ dr / self.n0
+                inv, ok = moment_matrix_inverse(acc.C, self.n0, self.guard)
+                du = (inv @ acc.S).transpose() @ dr / self.n0
             self.dr[i] = dr
             self.du[i] = du
 
