@@ -22,7 +22,7 @@ from ..scene.catalog import resolve_scene
 from ..scene.schema import load_scene
 from .lobovsky import read_csv
 from .report import Report
-from .runs import run_scene
+from .runs import max_energy_growth, run_scene
 
 G = 9.81
 FILE = "dambreak_front_martin_moyce_1952.csv"
@@ -70,8 +70,7 @@ def metrics(cols, scene):
     Tp = t * np.sqrt(G / L)
     h = np.asarray(cols["column_height"], float) / H0
     out["height"] = {T: float(np.interp(T, Tp, h)) if T <= Tp[-1] else float("nan") for T in HEIGHT_T}
-    growth = [g for g in cols.get("energy_growth", []) if g == g]
-    out["energy_growth_max"] = max(growth) if growth else float("nan")
+    out["energy_growth_max"] = max_energy_growth(cols)
     out["speed_ratio_max"] = float(np.nanmax(np.asarray(cols["speed_ratio"], float)))
     n = np.asarray(cols["n_fluid"], float)
     out["lost"] = int(n[0] - n[-1])

@@ -40,3 +40,10 @@ def finished(scene, out_dir, ignore=("source_path",)):
             min(t for t in cols["dt"] if t > 0) < scene.health.min_dt_ratio * scene.numerics.dt:
         return None
     return summ
+
+
+def max_energy_growth(cols):
+    """The largest finite ``energy_growth`` of a run's probes.csv columns (NaN where the
+    scene has no releasable energy, or the column is absent)."""
+    growth = [g for g in cols.get("energy_growth", []) if g == g]
+    return max(growth) if growth else float("nan")

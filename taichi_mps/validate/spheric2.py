@@ -16,7 +16,7 @@ from ..scene.catalog import resolve_scene
 from ..scene.schema import load_scene
 from .lobovsky import read_csv, validation_dir
 from .report import Report
-from .runs import run_scene
+from .runs import max_energy_growth, run_scene
 
 FILE = "spheric_test2_kleefsman2005_marin_exp.csv"
 DATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data")
@@ -51,10 +51,9 @@ def metrics(cols, exp):
         rms[g] = float(np.sqrt(((sim - exp[col][sel]) ** 2).mean()))
     t_exp = first_peak(exp["t_s"], exp["P1_Pa"])
     t_sim = first_peak(t, cols["P1"])
-    growth = [g for g in cols.get("energy_growth", []) if g == g]
     return {"rms": rms, "end": end, "p1_peak_t": t_sim, "p1_peak_t_exp": t_exp,
             "p1_peak_error": (t_sim - t_exp) / t_exp, "p1_peak": float(np.max(cols["P1"])),
-            "energy_growth_max": max(growth) if growth else float("nan")}
+            "energy_growth_max": max_energy_growth(cols)}
 
 
 def run(out_dir, execute, quick=False, plots=True, reuse=False):
