@@ -155,6 +155,34 @@ def test_spheric2_event_delays_recover_a_known_shift():
     assert [row[0] for row in spheric2.lags(dict(short, t=list(exp["t_s"][:len(short["H1"])])), exp)] == ["H4"]
 
 
+def test_spheric2_lattice_study_takes_the_finest_run_as_reference():
+    """Three 'runs' made of the measured record, the coarse ones delayed by 0.2 and 0.1 s: the
+    finest (whatever its place in the list) is the reference; each coarser run's delays against
+    it are its own delay, with zero RMS once shifted; every run's delay against the experiment
+    is its delay; the reference itself has no delays against itself."""
+    from taichi_mps.validate import spheric2
+
+    exp = spheric2.read_csv(spheric2.reference_file())
+    exp = {k: v[exp["t_s"] <= 7.0] for k, v in exp.items()}
+
+    def run(delay):
+        return dict({g: list(exp[col]) for g, col in spheric2.GAUGES.items()}, t=list(exp["t_s"] + delay))
+
+    res = spheric2.lattice_delays([(0.025, run(0.1)), (0.0125, run(0.0)), (0.05, run(0.2))], exp)
+    assert set(res) == {0.05, 0.025, 0.0125} and "lags_fine" not in res[0.0125]
+    for l0, delay in ((0.05, 0.2), (0.025, 0.1)):
+        rows = res[l0]["lags_fine"]
+        assert len(rows) == len(spheric2.EVENTS)
+        assert [r[4] for r in rows] == pytest.approx([delay] * len(rows), abs=1e-9)
+        assert all(r[6] < 1e-9 < r[5] for r in rows)
+        assert all(v > 0.0 for v in res[l0]["rms_fine"].values())
+        assert [r[4] for r in res[l0]["lags_exp"]] == pytest.approx([delay] * len(rows), abs=1e-9)
+    # a delay at an end of the searched range is only a bound
+    lo, hi = spheric2.LAG_RANGE
+    assert spheric2.delay_text(lo).startswith("<=") and spheric2.delay_text(hi).startswith(">=")
+    assert spheric2.delay_text(0.2) == "+0.200"
+
+
 def test_spheric2_first_peak_is_the_impact_not_a_later_spike():
     """P1's first peak is the impact's (within 0.05 s of the first crossing of 0.3 of the
     measured maximum), not a larger single-sample spike later in the first second; a record

@@ -49,7 +49,7 @@ def main(argv):
     p.add_argument("--out", default=os.path.join("renders", "validation"))
     p.add_argument("--only", action="append", choices=("2D", "3D"), help="hydrostatic: one tank only")
     p.add_argument("--jobs", type=int, default=1,
-                   help="lobovsky (and all): runs of its resolution study at once, each in its own process")
+                   help="lobovsky, spheric2 (and all): runs of their resolution studies at once, each in its own process")
     p.add_argument("--reuse", action="store_true",
                    help="hydrostatic, lobovsky, dambreak, spheric2: read finished runs with the same configuration instead of rerunning")
     backend_args(p)
@@ -82,7 +82,10 @@ def main(argv):
         elif case == "spheric2":
             from ..validate import spheric2 as m
 
-            rep, _ = m.run(out, run_quiet, quick=a.quick, reuse=a.reuse)
+            if a.jobs > 1:
+                prefetch([(sc, d) for _, sc, d in m.planned_runs(out, quick=a.quick)], a.jobs, a.arch,
+                         a.precision, a.reuse)
+            rep, _ = m.run(out, run_quiet, quick=a.quick, reuse=a.reuse or a.jobs > 1)
         else:
             from ..validate import forces as m
 

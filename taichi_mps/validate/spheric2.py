@@ -18,6 +18,14 @@ minimises the RMS of h_run(t + tau) - h_exp(t) over the window -- and the RMS wi
 it.  It separates a late arrival from a wrong height: the reservoir's first drop (H4) and the
 bores reflected from the left wall, which pass H3 at ~2.1 s and H4 at ~2.7 s and return from
 the right wall past H3 and H2 at ~4.6 s.
+
+Lattice study (:func:`lattice_delays`): the shipped ``spheric2_2d`` -- the same tank,
+reservoir and gauges in 2D, without the obstacle -- at l0 = 5, 2.5, 1.25 and 0.625 cm (STUDY_L0), each
+coarser run's event delays against the finest run (the same :func:`lags`, the finest run in the
+experiment's place) and every run's against the experiment.  The 2D section is not the
+experiment's flow (no obstacle, no third dimension): what it measures is how much of a delay the
+lattice alone makes, at a cost the 3D case cannot afford here (3D at 2.5 cm: ~2 h to 6 s on two
+cores).
 """
 import os
 
@@ -47,6 +55,11 @@ EVENTS = (("H4", 0.0, 0.5, "reservoir drop"), ("H3", 1.8, 2.6, "bore back from t
           ("H2", 4.2, 5.2, "the same bore at H2"))
 LAG_RANGE = (-0.1, 0.5)
 LAG_STEP = 0.005
+STUDY_2D = "spheric2_2d"
+# the finest is the study's reference; listed finest first, so that ``validate --jobs`` starts
+# the longest run first
+STUDY_L0 = (0.00625, 0.0125, 0.025, 0.05)
+STUDY_L0_QUICK = (0.025, 0.05)
 
 
 def reference_file():
@@ -73,6 +86,15 @@ def rms_error(t, h, at, ref):
     """RMS of the run's record h(t), interpolated at the times ``at``, against ``ref``."""
     sim = np.interp(at, np.asarray(t, float), np.asarray(h, float))
     return float(np.sqrt(((sim - ref) ** 2).mean()))
+
+
+def delay_text(tau):
+    """A delay for the tables; one at an end of LAG_RANGE is only a bound ("<= -0.100")."""
+    if tau <= LAG_RANGE[0] + 1e-9:
+        return f"<= {LAG_RANGE[0]:+.3f}"
+    if tau >= LAG_RANGE[1] - 1e-9:
+        return f">= {LAG_RANGE[1]:+.3f}"
+    return f"{tau:+.3f}"
 
 
 def lags(cols, exp):
@@ -110,16 +132,58 @@ def metrics(cols, exp):
             "energy_growth_max": max_energy_growth(cols), "lags": lags(cols, exp)}
 
 
+def planned_runs(out_dir, quick=False):
+    """(l0 of a lattice-study run or None for the 3D case, scene, run folder) of every run of
+    the report, in its order (also what ``validate --jobs`` runs in parallel first)."""
+    end = 1.0 if quick else T_END
+    scene = load_scene(resolve_scene("dam_break_3d"), [f"run.end_time={end}"])
+    out = [(None, scene, os.path.join(out_dir, "run"))]
+    for l0 in STUDY_L0_QUICK if quick else STUDY_L0:
+        out.append((l0, load_scene(resolve_scene(STUDY_2D), [f"particles.l0={l0}", f"run.end_time={end}"]),
+                    os.path.join(out_dir, f"lattice_2d_l0_{l0:g}")))
+    for _, sc, _ in out:
+        sc.render.frame_interval = 0.0
+    return out
+
+
+def as_reference(cols):
+    """A run's probes.csv columns in the experiment's layout (``t_s`` and the raw file's gauge
+    columns), so that :func:`lags` and :func:`rms_error` can take it as the reference."""
+    ref = {"t_s": np.asarray(cols["t"], float)}
+    for g, col in GAUGES.items():
+        ref[col] = np.asarray(cols[g], float)
+    return ref
+
+
+def lattice_delays(runs, exp):
+    """The lattice study's figures. ``runs``: [(l0, probes.csv columns)], any order; the finest
+    is the reference.  Returns {l0: {"lags_fine": lags against the finest run (coarser runs
+    only), "rms_fine": {gauge: RMS against the finest over its whole record}, "lags_exp": lags
+    against the experiment}}."""
+    runs = sorted(runs, key=lambda r: -r[0])
+    fine_l0, fine = runs[-1]
+    ref = as_reference(fine)
+    out = {}
+    for l0, cols in runs:
+        row = {"lags_exp": lags(cols, exp)}
+        if l0 != fine_l0:
+            t = np.asarray(cols["t"], float)
+            sel = ref["t_s"] <= t[-1]
+            row["lags_fine"] = lags(cols, ref)
+            row["rms_fine"] = {g: rms_error(t, cols[g], ref["t_s"][sel], ref[col][sel]) for g, col in GAUGES.items()}
+        out[l0] = row
+    return out
+
+
 def run(out_dir, execute, quick=False, plots=True, reuse=False):
     """``execute(scene, run_dir) -> summary`` runs the case (see :mod:`taichi_mps.validate`)."""
     rep = Report(out_dir, "SPHERIC test 2 (Kleefsman et al. 2005), 3D dam break with obstacle")
     ref = reference_file()
     exp = read_csv(ref)
     rep.text(f"Reference data: `{ref}`. Shipped scene `dam_break_3d` (l0 = 0.05 m), the package default method.")
-    end = 1.0 if quick else T_END
-    scene = load_scene(resolve_scene("dam_break_3d"), [f"run.end_time={end}"])
-    scene.render.frame_interval = 0.0
-    cols, summ = run_scene(scene, os.path.join(out_dir, "run"), execute, reuse=reuse)
+    planned = planned_runs(out_dir, quick)
+    _, scene, run_dir = planned[0]
+    cols, summ = run_scene(scene, run_dir, execute, reuse=reuse)
     m = metrics(cols, exp)
     m["status"] = summ["status"]
     rep.table(f"Water heights (RMS error over 0-{m['end']:.3g} s) and P1's first peak",
@@ -135,7 +199,7 @@ def run(out_dir, execute, quick=False, plots=True, reuse=False):
                   "in the window (h_run(t + tau) against h_exp(t), 5 ms steps), and the height RMS "
                   "without and with it",
                   ["gauge", "window [s]", "event", "delay [s]", "RMS [m]", "RMS shifted [m]"],
-                  [[g, f"{t0:g}-{t1:g}", label, f"{tau:+.3f}", f"{r0:.4f}", f"{r1:.4f}"]
+                  [[g, f"{t0:g}-{t1:g}", label, delay_text(tau), f"{r0:.4f}", f"{r1:.4f}"]
                    for g, t0, t1, label, tau, r0, r1 in m["lags"]])
     peaks = {n: float(np.max(exp[f"{n}_Pa"][exp["t_s"] <= IMPACT_WINDOW])) for n in SENSORS if n in cols}
     # a sensor the first surge barely loads (the box's top: below 100 Pa, the noise level) has
@@ -154,10 +218,73 @@ def run(out_dir, execute, quick=False, plots=True, reuse=False):
               "interval (0.01 s). Not compared, their measured maximum over the first second below "
               f"{SENSOR_MIN_PEAK:.0f} Pa: " + (", ".join(quiet) or "none") + ".",
               SENSOR_HEADERS, sensor_table(names, sim_s, exp_s))
+    study = [(l0, sc, d) + run_scene(sc, d, execute, reuse=reuse) for l0, sc, d in planned[1:]]
+    m["lattice_2d"] = lattice_delays([(l0, c) for l0, _, _, c, _ in study], exp)
+    lattice_tables(rep, study, m["lattice_2d"])
     if plots:
         plot(rep, cols, exp)
+        plot_lattice(rep, study, exp)
     rep.write()
     return rep, m
+
+
+def lattice_tables(rep, study, res):
+    """The lattice study's two tables: the runs, and the event delays."""
+    study = sorted(study, key=lambda r: -r[0])
+    fine = study[-1][0]
+    rep.text(f"**Lattice study** (`{STUDY_2D}`: this tank, reservoir and gauges in 2D, without the "
+             f"obstacle; not the experiment's flow, so the experiment's columns are for orientation "
+             f"only): how late the bores run on a coarse lattice, each run against the finest "
+             f"(l0 = {fine:g} m) by the same event timing.")
+    rep.table("Lattice study: the runs (RMS of the heights against the finest run over the run)",
+              ["l0 [m]", "status", "t end [s]", "fluid particles", "wall [s]", "energy growth max"]
+              + [f"{g} RMS vs finest [m]" for g in GAUGES],
+              [[f"{l0:g}", summ["status"], f"{float(cols['t'][-1]):.3f}", f"{int(cols['n_fluid'][0])}",
+                f"{summ.get('wall_time_s', float('nan')):.0f}", f"{100 * max_energy_growth(cols):+.2f}%"]
+               + ([f"{res[l0]['rms_fine'][g]:.4f}" for g in GAUGES] if "rms_fine" in res[l0] else ["(reference)"] * 4)
+               for l0, _, _, cols, summ in study])
+    rows = []
+    for l0, *_ in study:
+        fine_lags = {(g, t0): r for g, t0, *r in res[l0].get("lags_fine", [])}
+        for g, t0, t1, label, tau, r0, r1 in res[l0]["lags_exp"]:
+            f = fine_lags.get((g, t0))
+            rows.append([f"{l0:g}", g, f"{t0:g}-{t1:g}", label,
+                         delay_text(f[2]) if f else "(reference)", f"{f[3]:.4f}" if f else "",
+                         f"{f[4]:.4f}" if f else "", delay_text(tau)])
+    if rows:
+        rep.table("Lattice study: event delays [s] against the finest run (with the height RMS [m] "
+                  "without and with the shift) and against the 3D experiment",
+                  ["l0 [m]", "gauge", "window [s]", "event", "delay vs finest", "RMS", "RMS shifted",
+                   "delay vs experiment"], rows)
+
+
+def plot_lattice(rep, study, exp):
+    """The lattice study's heights, every resolution on one axes per gauge."""
+    plt = rep.pyplot()
+    if plt is None:
+        return
+    study = sorted(study, key=lambda r: -r[0])
+    fig, axes = height_axes(plt, 4, exp, "3D experiment (with obstacle)",
+                            [(f"2D, l0 = {l0:g} m", cols) for l0, _, _, cols, _ in study],
+                            legend=(1, "upper left"))  # H2 stays below 0.2 m before 1.5 s: room there
+    axes[-1].set_xlim(0.0, max(float(cols["t"][-1]) for _, _, _, cols, _ in study))
+    axes[-1].set_xlabel("t [s]")
+    rep.figure(fig, "spheric2_lattice_2d.png", "Lattice study: the 2D section's heights at each resolution")
+    plt.close(fig)
+
+
+def height_axes(plt, rows, exp, exp_label, runs, legend=(0, "best")):
+    """A figure of ``rows`` axes sharing t, the first four the gauges H1-H4: the experiment's
+    record (``exp_label``) and each (label, probes.csv columns) of ``runs``; the legend on
+    axes ``legend[0]`` at matplotlib location ``legend[1]``."""
+    fig, axes = plt.subplots(rows, 1, figsize=(7, 2.2 * rows), dpi=110, sharex=True)
+    for ax, (g, col) in zip(axes, GAUGES.items()):
+        ax.plot(exp["t_s"], exp[col], "k-", lw=0.8, label=exp_label)
+        for label, cols in runs:
+            ax.plot(cols["t"], cols[g], lw=1.0, label=label)
+        ax.set_ylabel(f"{g} [m]")
+    axes[legend[0]].legend(fontsize=7, loc=legend[1])
+    return fig, axes
 
 
 def plot(rep, cols, exp):
@@ -165,15 +292,10 @@ def plot(rep, cols, exp):
     plt = rep.pyplot()
     if plt is None:
         return
-    fig, axes = plt.subplots(5, 1, figsize=(7, 11), dpi=110, sharex=True)
-    for ax, (g, col) in zip(axes, GAUGES.items()):
-        ax.plot(exp["t_s"], exp[col], "k-", lw=0.8, label="experiment")
-        ax.plot(cols["t"], cols[g], lw=1.2, label="taichi_mps")
-        ax.set_ylabel(f"{g} [m]")
+    fig, axes = height_axes(plt, 5, exp, "experiment", [("taichi_mps", cols)])
     axes[-1].plot(exp["t_s"], exp["P1_Pa"], "k-", lw=0.5, label="experiment")
     axes[-1].plot(cols["t"], cols["P1"], lw=1.0, label="taichi_mps")
     axes[-1].set_ylabel("P1 [Pa]")
     axes[-1].set_xlabel("t [s]")
-    axes[0].legend(fontsize=8)
     rep.figure(fig, "spheric2.png", "SPHERIC test 2: water heights and P1, run vs experiment")
     plt.close(fig)
