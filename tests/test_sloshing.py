@@ -8,9 +8,12 @@ swings about L/2 with that period (the mode moves water from one side to the oth
 twice the time between the first and third crossings of x_c = L/2 (interpolated between
 steps).  a = 0.1 h (k a = 0.16, weakly nonlinear).
 
-Measured (2 vCPUs, f64): T/T_lin = 0.949 at h/l0 = 20, 0.975 at h/l0 = 40 -- the error halves
-with l0, first order -- and the swing's amplitude falls at every half period (no energy is
-created).
+In 3D the same section is extruded over a width W = 0.1 m between side walls (the mode does
+not depend on y).
+
+Measured (2 vCPUs, f64): 2D T/T_lin = 0.949 at h/l0 = 20, 0.975 at h/l0 = 40 -- the error
+halves with l0, first order -- and 3D 0.956 at h/l0 = 10 (1,000 fluid particles); the swing's
+amplitude falls at every half period (no energy is created).
 """
 import numpy as np
 import pytest
@@ -21,6 +24,7 @@ from taichi_mps.solver.simulation import Simulation
 from taichi_mps.state import FLUID
 
 L, H, G = 0.4, 0.2, 9.81
+W = 0.1  # the 3D tank's width
 A = 0.1 * H
 
 
@@ -29,16 +33,18 @@ def linear_period():
     return 2.0 * np.pi / np.sqrt(G * k * np.tanh(k * H))
 
 
-def slosh(l0, periods=1.4):
+def slosh(l0, dim=2, periods=1.4):
     """(crossing times of x_c = L/2, |x_c - L/2| at the turning points between them) of the
     first mode released from rest, run for ``periods`` linear periods."""
     k = np.pi / L
-    xf, _ = builder.fluid_box([0.0, 0.0], [L, H + A], l0)
-    xf = xf[xf[:, 1] < H + A * np.cos(k * xf[:, 0])]
-    xw, kw = builder.tank([0.0, 0.0], [L, H + 0.2], l0)
+    width = [W] if dim == 3 else []
+    xf, _ = builder.fluid_box([0.0] * dim, [L] + width + [H + A], l0)
+    xf = xf[xf[:, -1] < H + A * np.cos(k * xf[:, 0])]
+    xw, kw = builder.tank([0.0] * dim, [L] + width + [H + 0.2], l0)
     x = np.vstack([xf, xw])
     kind = np.concatenate([np.full(len(xf), FLUID), kw])
-    sim = Simulation(x, kind, SolverParams(dim=2, l0=l0, dt=0.1 * l0), [-0.1, -0.1], [L + 0.1, H + 0.4])
+    sim = Simulation(x, kind, SolverParams(dim=dim, l0=l0, dt=0.1 * l0), [-0.1] * dim,
+                     [L + 0.1] + [W + 0.1 for _ in width] + [H + 0.4])
     t, d = [0.0], [xf[:, 0].mean() - L / 2]
 
     def record(s, info):
@@ -58,10 +64,12 @@ def slosh(l0, periods=1.4):
     return crossings, np.asarray(swings)
 
 
-def test_first_mode_period_is_the_linear_theorys(f64):
-    """h/l0 = 20: the period within 6% of 2 pi/sqrt(g k tanh kh) (measured 0.949), the first
-    crossing near T/4, and every half swing smaller than the one before."""
-    crossings, swings = slosh(0.01)
+@pytest.mark.parametrize("dim,l0", [(2, 0.01), (3, 0.02)])
+def test_first_mode_period_is_the_linear_theorys(f64, dim, l0):
+    """h/l0 = 20 (2D) and 10 (3D): the period within 6% of 2 pi/sqrt(g k tanh kh) (measured
+    0.949 and 0.956), the first crossing near T/4, and every half swing smaller than the one
+    before."""
+    crossings, swings = slosh(l0, dim)
     T = linear_period()
     assert len(crossings) >= 3
     assert abs((crossings[2] - crossings[0]) / T - 1.0) < 0.06
