@@ -20,9 +20,9 @@ bores reflected from the left wall, which pass H3 at ~2.1 s and H4 at ~2.7 s and
 the right wall past H3 and H2 at ~4.6 s.
 
 Lattice study (:func:`lattice_delays`): the shipped ``spheric2_2d`` -- the same tank,
-reservoir and gauges in 2D, without the obstacle -- at l0 = 5, 2.5, 1.25 and 0.625 cm (STUDY_L0), each
-coarser run's event delays against the finest run (the same :func:`lags`, the finest run in the
-experiment's place) and every run's against the experiment.  The 2D section is not the
+reservoir and gauges in 2D, without the obstacle -- at l0 = 5, 2.5, 1.25 and 0.625 cm
+(STUDY_L0), each coarser run's event delays against the finest run (the same :func:`lags`, the
+finest run in the experiment's place) and every run's against the experiment.  The 2D section is not the
 experiment's flow (no obstacle, no third dimension): what it measures is how much of a delay the
 lattice alone makes, at a cost the 3D case cannot afford here (3D at 2.5 cm: ~2 h to 6 s on two
 cores).
