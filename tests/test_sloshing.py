@@ -78,12 +78,14 @@ def test_first_mode_period_is_the_linear_theorys(f64, dim, l0):
 
 
 @pytest.mark.slow
-def test_sloshing_period_converges(f64):
-    """Halving l0 (h/l0 = 20 -> 40) brings the period at least 1.6 times closer to the linear
-    theory's, and within 3% (measured 5.2% -> 2.5%)."""
+@pytest.mark.parametrize("dim,l0", [(2, 0.01), (3, 0.02)])
+def test_sloshing_period_converges(f64, dim, l0):
+    """Halving l0 (2D h/l0 = 20 -> 40, 3D 10 -> 20) brings the period at least 1.6 times closer
+    to the linear theory's, and within 3% (measured 2D 5.1% -> 2.5%, 3D 4.4% -> 1.6%; the 3D
+    pair 6 min here)."""
     T = linear_period()
     err = []
-    for l0 in (0.01, 0.005):
-        c, _ = slosh(l0)
+    for h in (l0, l0 / 2):
+        c, _ = slosh(h, dim)
         err.append(abs((c[2] - c[0]) / T - 1.0))
     assert err[1] < 0.03 and err[1] * 1.6 < err[0]
