@@ -47,13 +47,12 @@ class StepKernels(backend.FieldOwner):
         self.adjoint_force = p.pressure_gradient == "adjoint"
         self.adjoint_corrected = p.source_gradient == "corrected"
         self.coll_dist = p.collision_ratio * p.l0
-        # with the dynamic model (solver/collision.py) fluid pairs collide there, after the
-        # correction; this pass keeps walls and dummies only
-        self.coll_mask = M_ALL if p.collision_model == "koshizuka" else M_WALL | M_DUMMY
-        # wall_collision = "normal": walls and dummies leave the pair pass for the normal pass
+        # the pair pass's partners: fluid ones unless the dynamic model (solver/collision.py)
+        # collides fluid pairs, after the correction; walls and dummies unless
+        # wall_collision = "normal" collides with them in a pass of its own
         self.wall_normal = p.wall_collision == "normal"
-        if self.wall_normal:
-            self.coll_mask = M_FLUID if p.collision_model == "koshizuka" else 0
+        self.coll_mask = ((M_FLUID if p.collision_model == "koshizuka" else 0)
+                          | (0 if self.wall_normal else M_WALL | M_DUMMY))
         self.restitution = p.restitution
         fb = self._open_fields()
         self.acc = ti.Vector.field(self.dim, float)
