@@ -104,7 +104,8 @@ def test_sweep_on_a_dask_local_cluster(tmp_path):
 
 def test_validate_prefetch_runs_planned_scenes_in_parallel_processes(tmp_path):
     """``validate --jobs``: the planned runs of a harness run in spawned processes, and the
-    harness then finds them finished (runs.finished) instead of running them again."""
+    harness then finds them finished (runs.finished) instead of running them again; with
+    reuse, a run of another configuration in a folder is moved aside, not overwritten."""
     from taichi_mps.app.validate_cmd import prefetch
     from taichi_mps.scene.schema import load_scene
     from taichi_mps.validate.runs import finished
@@ -116,6 +117,11 @@ def test_validate_prefetch_runs_planned_scenes_in_parallel_processes(tmp_path):
     for sc, d in planned:
         summ = finished(sc, d, ("source_path", "health"))
         assert summ is not None and summ["status"] == "completed"
+    # with reuse, as the harness's run_scene: a run of another configuration is kept aside
+    other = [(load_scene(scene, ["particles.l0=0.025", "run.end_time=0.02"]), planned[0][1])]
+    prefetch(other, 1, "cpu", "f64", reuse=True)
+    assert finished(*other[0]) is not None
+    assert finished(planned[0][0], planned[0][1] + ".stale") is not None
 
 
 def test_reuse_keeps_a_run_of_another_configuration_aside(tmp_path, f64):

@@ -20,25 +20,26 @@ def _init_worker(arch, precision, threads):
 
 
 def _run_planned(item):
-    from ..validate.runs import finished
+    from ..validate.runs import reusable
 
-    scene, folder, reuse = item
-    if reuse and finished(scene, folder, ("source_path", "health")) is not None:
-        return folder
-    run_quiet(scene, folder)
+    scene, folder, reuse, ignore = item
+    if reusable(scene, folder, reuse, ignore) is None:
+        run_quiet(scene, folder)
     return folder
 
 
-def prefetch(planned, jobs, arch, precision, reuse=False):
+def prefetch(planned, jobs, arch, precision, reuse=False, ignore=("source_path",)):
     """Run the (scene, folder) pairs ``jobs`` at a time, each in a spawned process with its own
-    Taichi runtime (cores / jobs CPU threads each); the harness then reads them back."""
+    Taichi runtime (cores / jobs CPU threads each); the harness then reads them back.  With
+    ``reuse``, as the harness's own :func:`~taichi_mps.validate.runs.run_scene` does (``ignore``:
+    the harness's configuration keys left out of the comparison)."""
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
     threads = max(1, (os.cpu_count() or 1) // jobs)
     with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"), initializer=_init_worker,
                              initargs=(arch, precision, threads)) as ex:
-        for folder in ex.map(_run_planned, [(sc, d, reuse) for sc, d in planned]):
+        for folder in ex.map(_run_planned, [(sc, d, reuse, ignore) for sc, d in planned]):
             print(f"[validate] ran {folder}", file=sys.stderr)
 
 
@@ -73,7 +74,7 @@ def main(argv):
 
             if a.jobs > 1:
                 prefetch([(sc, d) for _, _, sc, d in m.planned_runs(out, quick=a.quick)], a.jobs, a.arch,
-                         a.precision, a.reuse)
+                         a.precision, a.reuse, m.REUSE_IGNORE)
             rep, _ = m.run(out, run_quiet, quick=a.quick, reuse=a.reuse or a.jobs > 1)
         elif case == "dambreak":
             from ..validate import dambreak as m
@@ -84,7 +85,7 @@ def main(argv):
 
             if a.jobs > 1:
                 prefetch([(sc, d) for _, sc, d in m.planned_runs(out, quick=a.quick)], a.jobs, a.arch,
-                         a.precision, a.reuse)
+                         a.precision, a.reuse, m.REUSE_IGNORE)
             rep, _ = m.run(out, run_quiet, quick=a.quick, reuse=a.reuse or a.jobs > 1)
         else:
             from ..validate import forces as m

@@ -49,6 +49,10 @@ PRESSURE = "lobovsky2014_H300_pressure_event5.csv"
 SENSORS = {"P1": "p_sensor1", "P2": "p_sensor2", "P3": "p_sensor3", "P4": "p_sensor4"}
 PRESSURE_VENDORED = "lobovsky2014_H300_pressure_event5_sensors.csv.gz"
 
+# configuration keys a reused run may differ in (runs.finished): health too, as this harness
+# sets its own dt-collapse limit
+REUSE_IGNORE = ("source_path", "health")
+
 
 def validation_dir():
     """The folder of the full reference CSVs: $TAICHI_MPS_VALIDATION_DATA, or a shared/validation
@@ -132,8 +136,7 @@ def run(out_dir, execute, quick=False, plots=True, cases=None, reuse=False):
     rows, results, sensor_rows = [], {}, []
     exp_sensors = {n: first_impact(press["T"], press[col], IMPACT, 0.1, 0.5) for n, col in SENSORS.items()}
     for l0, case, scene, d in planned_runs(out_dir, quick, cases):
-        # health left out: this harness sets its own dt-collapse limit (runs.finished)
-        cols, summ = run_scene(scene, d, execute, reuse=reuse, ignore=("source_path", "health"))
+        cols, summ = run_scene(scene, d, execute, reuse=reuse, ignore=REUSE_IGNORE)
         m = metrics(cols, levels, exp_imp)
         m["status"] = summ["status"]
         m["end"] = float(cols["t"][-1])

@@ -15,12 +15,22 @@ def run_scene(scene, out_dir, execute, reuse=False, ignore=("source_path",)):
     there with another configuration is not overwritten but moved aside to
     ``<out_dir>.stale`` (``.stale-2``, ... when taken), so that a long run is not lost to a
     changed setting."""
-    summ = finished(scene, out_dir, ignore) if reuse else None
+    summ = reusable(scene, out_dir, reuse, ignore)
     if summ is None:
-        if reuse:
-            keep_aside(out_dir)
         summ = execute(scene, out_dir)
     return probes_csv.read(os.path.join(out_dir, "probes.csv")), summ
+
+
+def reusable(scene, out_dir, reuse, ignore=("source_path",)):
+    """With ``reuse``, the summary of the finished run in ``out_dir`` with this configuration
+    (:func:`finished`), or None after moving a run of another one aside (:func:`keep_aside`);
+    without, None: the caller runs the scene into ``out_dir``."""
+    if not reuse:
+        return None
+    summ = finished(scene, out_dir, ignore)
+    if summ is None:
+        keep_aside(out_dir)
+    return summ
 
 
 def keep_aside(out_dir):

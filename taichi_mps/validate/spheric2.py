@@ -60,6 +60,7 @@ STUDY_2D = "spheric2_2d"
 # the longest run first
 STUDY_L0 = (0.00625, 0.0125, 0.025, 0.05)
 STUDY_L0_QUICK = (0.025, 0.05)
+REUSE_IGNORE = ("source_path",)   # configuration keys a reused run may differ in (runs.finished)
 
 
 def reference_file():
@@ -183,7 +184,7 @@ def run(out_dir, execute, quick=False, plots=True, reuse=False):
     rep.text(f"Reference data: `{ref}`. Shipped scene `dam_break_3d` (l0 = 0.05 m), the package default method.")
     planned = planned_runs(out_dir, quick)
     _, scene, run_dir = planned[0]
-    cols, summ = run_scene(scene, run_dir, execute, reuse=reuse)
+    cols, summ = run_scene(scene, run_dir, execute, reuse=reuse, ignore=REUSE_IGNORE)
     m = metrics(cols, exp)
     m["status"] = summ["status"]
     rep.table(f"Water heights (RMS error over 0-{m['end']:.3g} s) and P1's first peak",
@@ -218,7 +219,8 @@ def run(out_dir, execute, quick=False, plots=True, reuse=False):
               "interval (0.01 s). Not compared, their measured maximum over the first second below "
               f"{SENSOR_MIN_PEAK:.0f} Pa: " + (", ".join(quiet) or "none") + ".",
               SENSOR_HEADERS, sensor_table(names, sim_s, exp_s))
-    study = [(l0, sc, d) + run_scene(sc, d, execute, reuse=reuse) for l0, sc, d in planned[1:]]
+    study = [(l0, sc, d) + run_scene(sc, d, execute, reuse=reuse, ignore=REUSE_IGNORE)
+             for l0, sc, d in sorted(planned[1:], key=lambda r: -r[0])]  # coarse to fine
     m["lattice_2d"] = lattice_delays([(l0, c) for l0, _, _, c, _ in study], exp)
     lattice_tables(rep, study, m["lattice_2d"])
     if plots:
@@ -229,8 +231,8 @@ def run(out_dir, execute, quick=False, plots=True, reuse=False):
 
 
 def lattice_tables(rep, study, res):
-    """The lattice study's two tables: the runs, and the event delays."""
-    study = sorted(study, key=lambda r: -r[0])
+    """The lattice study's two tables (``study`` coarse to fine): the runs, and the event
+    delays."""
     fine = study[-1][0]
     rep.text(f"**Lattice study** (`{STUDY_2D}`: this tank, reservoir and gauges in 2D, without the "
              f"obstacle; not the experiment's flow, so the experiment's columns are for orientation "
@@ -259,11 +261,11 @@ def lattice_tables(rep, study, res):
 
 
 def plot_lattice(rep, study, exp):
-    """The lattice study's heights, every resolution on one axes per gauge."""
+    """The lattice study's heights (``study`` coarse to fine), every resolution on one axes per
+    gauge."""
     plt = rep.pyplot()
     if plt is None:
         return
-    study = sorted(study, key=lambda r: -r[0])
     fig, axes = height_axes(plt, 4, exp, "3D experiment (with obstacle)",
                             [(f"2D, l0 = {l0:g} m", cols) for l0, _, _, cols, _ in study],
                             legend=(1, "upper left"))  # H2 stays below 0.2 m before 1.5 s: room there
