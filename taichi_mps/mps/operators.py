@@ -12,6 +12,16 @@ import taichi as ti
 from .smallmat import inverse_guarded
 from .weights import weight
 
+SQRT2 = 2.0 ** 0.5
+# below this smallest eigenvalue a neighbourhood is too sparse for a normal: free surface
+# without the cone test (Marrone et al. 2010, section 3.2: lambda <= 0.2)
+CONE_EIGEN_MIN = 0.2
+# the cone's smoothing length h in l0 (Marrone et al. 2010 use h = 4/3 dx; searched to 2h)
+CONE_H_RATIO = 4.0 / 3.0
+# the normal's C^{-1}: scale-free guard of smallmat, falling back to the identity (the
+# uncorrected direction) only for a degenerate neighbourhood
+CONE_NORMAL_GUARD = 1e-3
+
 
 # ---- neighbour-sum bodies (closures over the field and the radius) ----------------------
 def _nd_body(re):
@@ -78,6 +88,29 @@ def _moment_nd_body(re):
         w = weight(r, re)
         acc.C += w / (r * r) * rij.outer_product(rij)
         acc.s += w
+    return body
+
+
+def _normal_body(re):
+    moment = _moment_nd_body(re)
+
+    @ti.func
+    def body(i, j, rij, r, acc: ti.template()):
+        moment(i, j, rij, r, acc)
+        acc.g += weight(r, re) / (r * r) * rij
+    return body
+
+
+def _cone_body(h):
+    @ti.func
+    def body(i, j, rij, r, acc: ti.template()):
+        along = rij.dot(acc.n)
+        if r < SQRT2 * h:
+            # near: the cone's apex region, a square of half-diagonal h about x_i + h n
+            if (rij - along * acc.n).norm() + ti.abs(along - h) < h:
+                acc.hit = 1
+        elif (rij - h * acc.n).norm() < h:
+            acc.hit = 1
     return body
 
 
@@ -156,6 +189,48 @@ def moment_eigen_min(nb: ti.template(), i, re, mask: ti.template()):
         ev, _ = ti.sym_eig(acc.C * (d / acc.s))
         out = ev.min()
     return out
+
+
+@ti.func
+def scan_cone(nb: ti.template(), i, re, h, mask: ti.template()):
+    """(lambda_i, empty_i): the free-surface test of Marrone et al. (2010, Comput. Methods
+    Appl. Mech. Engrg. 199, section 3.2) on the MPS moment matrix.
+
+    lambda_i is the smallest eigenvalue of d C_i / n_i (:func:`moment_eigen_min`); the normal
+    is the corrected gradient of a constant's truncation, pointing away from the neighbours,
+
+        nu_i = -C_i^{-1} sum_j w_ij r_ij / |r_ij|^2,     n_i = nu_i / |nu_i|,
+
+    and with T = x_i + h n_i (h the smoothing length: the cone is searched to 2h, the SPH
+    kernel's support; Marrone et al. take h = 4/3 dx, :data:`CONE_H_RATIO`), neighbour j lies
+    in the scan cone when
+
+        |r_ij| <  sqrt(2) h:  |r_ij - (r_ij . n_i) n_i| + |r_ij . n_i - h| < h
+        |r_ij| >= sqrt(2) h:  |x_j - T| < h.
+
+    ``empty_i`` is 1 when no neighbour (of ``mask``) lies in the cone: particle i faces empty
+    space along n_i.  A flat lattice surface's top layer is empty (its nearest neighbours sit
+    at r . n <= 0), the layer below is not (the particle above it is l0/3 from T along n),
+    nor is a particle beside a one-particle vacancy (the particle beyond it, face-on, lies
+    2 l0/3 from T; diagonally, (2, 1) l0 away lies 1.06 l0 from T).  Without neighbours
+    (nu_i = 0) empty_i = 1.  The normal and lambda_i come from the neighbours within ``re``,
+    the cone from those within 2h."""
+    d = ti.static(nb.dim)
+    acc = ti.Struct(g=ti.Vector.zero(float, d), C=ti.Matrix.zero(float, d, d), s=0.0)
+    nb.for_each_neighbour(i, nb.state.x[i], re, mask, ti.static(_normal_body(re)), acc)
+    lam = 0.0
+    empty = 1
+    if acc.s > 0.0:
+        ev, _ = ti.sym_eig(acc.C * (d / acc.s))
+        lam = ev.min()
+        inv, _ok = inverse_guarded(acc.C, CONE_NORMAL_GUARD, 1.0)
+        nu = -(inv @ acc.g)
+        nn = nu.norm()
+        if nn > 0.0:
+            cone = ti.Struct(n=nu / nn, hit=0)
+            nb.for_each_neighbour(i, nb.state.x[i], 2.0 * h, mask, ti.static(_cone_body(h)), cone)
+            empty = 1 - cone.hit
+    return lam, empty
 
 
 @ti.func

@@ -63,6 +63,9 @@ class PressureSystem(backend.FieldOwner):
         self.beta_n0 = p.beta * p.n0_nd
         self.count_min = p.surface_count_min  # 0 disables the neighbour-count criterion
         self.eigen_min = p.surface_eigen      # 0 disables the moment-matrix criterion
+        self.cone = p.surface_cone
+        # within the neighbour list's reach (re_max) whatever the radii
+        self.cone_h = min(operators.CONE_H_RATIO * p.l0, 0.5 * p.re_max)
         self.rho = p.rho
         self.compressibility = p.compressibility
         self.guard = p.guard
@@ -85,8 +88,8 @@ class PressureSystem(backend.FieldOwner):
     # ---- free surface and diagonal -------------------------------------------------------
     @ti.kernel
     def mark_rows(self, dt: float):
-        """Free surface (n*_i < beta n0, or too few neighbours, or a one-sided neighbourhood)
-        and the operator diagonal."""
+        """Free surface (n*_i < beta n0, or too few neighbours, or a one-sided neighbourhood;
+        with ``surface_cone`` only where the scan cone is empty) and the operator diagonal."""
         for i in range(self.capacity):
             k = self.state.kind[i]
             act = 0
@@ -102,6 +105,11 @@ class PressureSystem(backend.FieldOwner):
                     if k == FLUID and surf == 0:
                         if operators.moment_eigen_min(self.nb, i, self.re_nd, M_ALL) < self.eigen_min:
                             surf = 1
+                if ti.static(self.cone):
+                    if k == FLUID and surf == 1:
+                        lam, empty = operators.scan_cone(self.nb, i, self.re_nd, self.cone_h, M_ALL)
+                        if lam >= operators.CONE_EIGEN_MIN and empty == 0:
+                            surf = 0
                 act = 1 - surf
             self.surface[i] = surf
             self.active[i] = act
