@@ -8,12 +8,13 @@ Case: ``bench``'s mpsbasic_2d (MPS-Basic's dam break and dt) at ``--l0``, its nu
 the method of each row:
 
 * previous: pnd source (gamma 0.2), standard gradients, guard 1e-3, collision 0.5 l0, no
-  shifting;
+  shifting, no scan cone;
 * default: the package default (solver/settings.py: mixed source, corrected divergence and
-  force, guard 0.99, collision 0.8 l0, shifting with A = 0.5).
+  force, guard 0.99, dynamic collision, walls at 0.8 l0, shifting with A = 0.5, the scan cone
+  on the free surface).
 
 * with ``--also``: a third row, the default with those [numerics] values (e.g.
-  ``--also collision_model=koshizuka`` for the default before the dynamic collision).
+  ``--also surface_cone=false`` for the default before the scan cone).
 
 Prints ms/step and CG iterations per step for every round, then the ratios of the means.
 """
@@ -22,7 +23,8 @@ import argparse
 from taichi_mps import backend
 
 PREVIOUS = dict(source="pnd", gamma=0.2, source_gradient="standard", pressure_gradient="standard",
-                collision_model="koshizuka", collision_ratio=0.5, guard=1e-3, shifting=False, shifting_coefficient=2.0)
+                collision_model="koshizuka", collision_ratio=0.5, guard=1e-3, shifting=False, shifting_coefficient=2.0,
+                surface_cone=False)
 
 
 def main():

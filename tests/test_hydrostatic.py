@@ -45,7 +45,8 @@ def test_2d_tank_divergence_corrected_source(precision, pressure_gradient):
     assert 5 < iters.mean() < 200
 
 
-LEGACY = {"guard": 1e-3, "collision_model": "koshizuka", "collision_ratio": 0.5, "shifting": False}  # the earlier methods as measured
+LEGACY = {"guard": 1e-3, "collision_model": "koshizuka", "collision_ratio": 0.5, "shifting": False,
+          "surface_cone": False}  # the earlier methods as measured
 
 
 @pytest.mark.parametrize("method, std_limit", [

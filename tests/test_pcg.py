@@ -49,7 +49,9 @@ def test_pcg_matches_dense_solve(dim, preconditioner, f64):
     rng = np.random.default_rng(4)
     x = x.copy()
     x[kind == FLUID] += rng.uniform(-0.1, 0.1, (int((kind == FLUID).sum()), dim)) * p.l0
-    sim = Simulation(x, kind, p.with_(cg_tol=1e-13, preconditioner=preconditioner), lo, hi)
+    # the reference below marks the free surface by n* < beta n0 alone (the scan cone is
+    # tested in test_surface.py)
+    sim = Simulation(x, kind, p.with_(cg_tol=1e-13, preconditioner=preconditioner, surface_cone=False), lo, hi)
     assert sim.pcg.preconditioner == preconditioner
     dt = 1e-3
     sim.rebuild_neighbours()

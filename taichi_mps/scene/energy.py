@@ -22,7 +22,9 @@ Particle quality:
 * ``speed_ratio``: max |u| over the fluid divided by sqrt(2 g H), H the initial fluid's
   height span (the dam-break speed scale);
 * ``close_fraction``: fraction of fluid particles with another particle closer than 0.5 l0;
-* ``surface_fraction``: fraction of fluid particles with n < beta n0 (the free surface);
+* ``surface_fraction``: fraction of fluid particles with n < beta n0 (the density criterion of
+  the free surface, from the snapshot alone; the PPE's Dirichlet rows also pass the scan cone,
+  ``numerics.surface_cone``);
 * ``spray_fraction``: fraction of fluid particles with n < 0.3 n0 (isolated: less than a
   third of a full neighbourhood; a particle on a flat surface has about 0.6 n0).
 """

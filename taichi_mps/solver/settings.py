@@ -58,12 +58,13 @@ class Numerics:
                                     "one-sided neighbourhood however compressed (Marrone et al. 2010's "
                                     "criterion without the scan cone; 1 inside, 0.74 on a flat 2D surface "
                                     "of the lattice); 0: off")
-    surface_cone: bool = spec(False, kind=bool,
+    surface_cone: bool = spec(True, kind=bool,
                               doc="the scan cone of Marrone et al. (2010): a particle that the criteria "
                                   "above mark as free surface stays so only if no neighbour lies in the "
                                   "cone along its normal (or its smallest eigenvalue of d C_i / n_i is "
-                                  "below 0.2), so that an interior particle beside a void is not made "
-                                  "Dirichlet (mps/operators.py: scan_cone)")
+                                  "below 0.2), so that an interior particle beside a void or a wall is "
+                                  "not made Dirichlet (mps/operators.py: scan_cone; on by default, "
+                                  "README: Validation)")
     source: str = spec("mixed", kind=str, choices=SOURCES,
                        doc="PPE source: pnd (eq. 21), divergence (eq. 22), mixed (divergence + "
                            "gamma x pnd, Tanaka & Masunaga 2010; the default, README: Validation), hs "

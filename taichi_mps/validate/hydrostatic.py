@@ -34,7 +34,7 @@ from .runs import run_scene
 # The paper's cases and the earlier defaults as they were measured: Koshizuka's collision at
 # 0.5 l0, the corrected gradient wherever its guard (1e-3) admits it, no particle shifting.
 LEGACY = ["numerics.collision_model=koshizuka", "numerics.collision_ratio=0.5", "numerics.guard=0.001",
-          "numerics.shifting=false"]
+          "numerics.shifting=false", "numerics.surface_cone=false"]
 CASES = {
     "case 1": ["numerics.source=pnd", "numerics.gamma=1.0", "numerics.pressure_gradient=standard"] + LEGACY,
     "case 2": ["numerics.source=divergence", "numerics.source_gradient=standard",

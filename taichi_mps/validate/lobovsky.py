@@ -23,9 +23,9 @@ H = 0.3
 G = 9.81
 GAUGES = {"H1": "1_2", "H2": "2_3", "H3": "3_3", "H4": "4_4"}
 LEGACY = ["numerics.collision_model=koshizuka", "numerics.collision_ratio=0.5", "numerics.guard=0.001",
-          "numerics.shifting=false"]  # as the earlier cases were measured
+          "numerics.shifting=false", "numerics.surface_cone=false"]  # as the earlier cases were measured
 CASES = {
-    "default (mixed, corrected, guard 0.99, shifting, dynamic collision)": [],
+    "default (mixed, corrected, guard 0.99, shifting, dynamic collision, scan cone)": [],
     "case 1 (pnd, gamma 0.2, standard force: the previous default)": [
         "numerics.source=pnd", "numerics.gamma=0.2", "numerics.pressure_gradient=standard",
         "numerics.source_gradient=standard"] + LEGACY,
