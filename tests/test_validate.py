@@ -79,15 +79,15 @@ def test_vendored_lobovsky_data_match_the_shared_files():
 def test_lobovsky_targets_shipped_method(tmp_path, f64):
     """The default method (the shipped scene runs it) at l0 = 10 mm: completed without
     warnings (so no energy gain), gauge levels within 0.1 RMS of h/H before the reflection
-    returns, sensor-1 impact within 7.5% (the 5 mm sensor P1, area-averaged: +4.8% at 10 mm with
-    the default T, +5.3% with S before it; the 3% target is missed at 10 mm; README, Validation)."""
+    returns, sensor-1 impact within the issue's 3% (the 5 mm sensor P1, area-averaged: +2.5% at
+    10 mm with the default U; T before it +4.8%, S +5.3%; README, Validation)."""
     from taichi_mps.validate import lobovsky
 
     rep, res = lobovsky.run(str(tmp_path), run_quiet, quick=True, plots=False, cases=["default"])
     (m,) = res.values()
     assert m["status"] == "completed"
     assert max(m["rms"].values()) < 0.1, m["rms"]
-    assert abs(m["impact_error"]) < 0.075, m["impact"]
+    assert abs(m["impact_error"]) < 0.03, m["impact"]
 
 
 @pytest.mark.slow
@@ -100,7 +100,7 @@ def test_full_lobovsky_report(tmp_path, f64):
         if case.startswith("default"):  # the other cases are there to be compared, some diverge
             assert m["status"] == "completed", (l0, case, m["status"])
             assert max(m["rms"].values()) <= 0.03, (l0, m["rms"])
-            assert abs(m["impact_error"]) < (0.03 if l0 < 0.01 else 0.075), (l0, m["impact"])
+            assert abs(m["impact_error"]) < 0.03, (l0, m["impact"])  # U: +2.5% / +0.6% at 10 / 5 mm
         else:
             assert abs(m["impact_error"]) < 0.05, (l0, case, m["impact"])
 
