@@ -74,14 +74,16 @@ def test_scan_cone_rejects_the_shape_criterions_false_interior_flags(dim, f64):
 
 
 def test_scan_cone_leaves_a_sparse_particle_free_surface(f64):
-    """Below the smallest eigenvalue 0.2 (a pair, a lone particle) there is no normal to scan
-    along: such particles stay free surface."""
+    """Below the smallest eigenvalue 0.2 there is no normal to scan along: a filament one
+    particle thick (four in a row, l0 apart) stays free surface, although the cone of its
+    second particle, pointing along the row towards the shorter end, holds the first one; and
+    a lone particle stays free surface."""
     p = SolverParams(dim=2, l0=0.1, surface_cone=True)
-    x = np.array([[0.5, 0.5], [0.6, 0.5], [1.5, 1.5]])
-    sim = Simulation(x, np.full(3, FLUID), p, [-1.0] * 2, [3.0] * 2)
+    x = np.array([[0.5, 0.5], [0.6, 0.5], [0.7, 0.5], [0.8, 0.5], [1.5, 1.5]])
+    sim = Simulation(x, np.full(len(x), FLUID), p, [-1.0] * 2, [3.0] * 2)
     sim.rebuild_neighbours()
     sim.kernels.number_density()
     sim.ppe.mark_rows(1e-3)
-    s = sim.ppe.surface.to_numpy()[:3]
+    s = sim.ppe.surface.to_numpy()[:len(x)]
     sim.release()
-    assert s.all()
+    assert s.all(), s
