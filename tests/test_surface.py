@@ -18,15 +18,20 @@ def _flags(dim, scale, surface_eigen, l0=0.1, cone=False, hole=False, jitter=0.0
     if hole:
         idx = idx[~np.all(idx == side // 2, axis=1)]
     x = idx * l0 * scale + np.random.default_rng(seed).uniform(-jitter, jitter, idx.shape) * l0
-    p = SolverParams(dim=dim, l0=l0, surface_eigen=surface_eigen, surface_cone=cone)
-    sim = Simulation(x, np.full(len(idx), FLUID), p, [-1.0] * dim, [2.0] * dim)
+    s = _surface(x, SolverParams(dim=dim, l0=l0, surface_eigen=surface_eigen, surface_cone=cone), -1.0, 2.0)
+    depth = np.minimum(idx, side - 1 - idx).min(1)
+    return s, depth
+
+
+def _surface(x, p, lo, hi):
+    """The PPE's free-surface flags of fluid particles at ``x`` (domain [lo, hi] per axis)."""
+    sim = Simulation(x, np.full(len(x), FLUID), p, [lo] * p.dim, [hi] * p.dim)
     sim.rebuild_neighbours()
     sim.kernels.number_density()
     sim.ppe.mark_rows(1e-3)
-    s = sim.ppe.surface.to_numpy()[:len(idx)]
+    s = sim.ppe.surface.to_numpy()[:len(x)]
     sim.release()
-    depth = np.minimum(idx, side - 1 - idx).min(1)
-    return s, depth
+    return s
 
 
 @pytest.mark.parametrize("dim", [2, pytest.param(3, marks=pytest.mark.slow)])  # 3D: slow (suite time)
@@ -78,12 +83,6 @@ def test_scan_cone_leaves_a_sparse_particle_free_surface(f64):
     particle thick (four in a row, l0 apart) stays free surface, although the cone of its
     second particle, pointing along the row towards the shorter end, holds the first one; and
     a lone particle stays free surface."""
-    p = SolverParams(dim=2, l0=0.1, surface_cone=True)
     x = np.array([[0.5, 0.5], [0.6, 0.5], [0.7, 0.5], [0.8, 0.5], [1.5, 1.5]])
-    sim = Simulation(x, np.full(len(x), FLUID), p, [-1.0] * 2, [3.0] * 2)
-    sim.rebuild_neighbours()
-    sim.kernels.number_density()
-    sim.ppe.mark_rows(1e-3)
-    s = sim.ppe.surface.to_numpy()[:len(x)]
-    sim.release()
+    s = _surface(x, SolverParams(dim=2, l0=0.1, surface_cone=True), -1.0, 3.0)
     assert s.all(), s

@@ -184,9 +184,15 @@ def moment_eigen_min(nb: ti.template(), i, re, mask: ti.template()):
     d = ti.static(nb.dim)
     acc = ti.Struct(C=ti.Matrix.zero(float, d, d), s=0.0)
     nb.for_each_neighbour(i, nb.state.x[i], re, mask, ti.static(_moment_nd_body(re)), acc)
+    return _shape_eigen_min(acc.C, acc.s)
+
+
+@ti.func
+def _shape_eigen_min(C: ti.template(), s):
+    """Smallest eigenvalue of d C / s (C = sum w r (x) r / |r|^2, s = sum w); 0 when s = 0."""
     out = 0.0
-    if acc.s > 0.0:
-        ev, _ = ti.sym_eig(acc.C * (d / acc.s))
+    if s > 0.0:
+        ev, _ = ti.sym_eig(C * (ti.static(C.n) / s))
         out = ev.min()
     return out
 
@@ -218,11 +224,9 @@ def scan_cone(nb: ti.template(), i, re, h, mask: ti.template()):
     d = ti.static(nb.dim)
     acc = ti.Struct(g=ti.Vector.zero(float, d), C=ti.Matrix.zero(float, d, d), s=0.0)
     nb.for_each_neighbour(i, nb.state.x[i], re, mask, ti.static(_normal_body(re)), acc)
-    lam = 0.0
+    lam = _shape_eigen_min(acc.C, acc.s)
     empty = 1
     if acc.s > 0.0:
-        ev, _ = ti.sym_eig(acc.C * (d / acc.s))
-        lam = ev.min()
         inv, _ok = inverse_guarded(acc.C, CONE_NORMAL_GUARD, 1.0)
         nu = -(inv @ acc.g)
         nn = nu.norm()

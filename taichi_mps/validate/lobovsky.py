@@ -13,6 +13,7 @@ import numpy as np
 
 from ..scene.catalog import resolve_scene
 from ..scene.schema import load_scene
+from .hydrostatic import LEGACY  # the earlier methods' settings, as their cases were measured
 from .report import Report
 from .sensors import HEADERS as SENSOR_HEADERS
 from .sensors import first_impact
@@ -22,8 +23,6 @@ from .runs import run_scene
 H = 0.3
 G = 9.81
 GAUGES = {"H1": "1_2", "H2": "2_3", "H3": "3_3", "H4": "4_4"}
-LEGACY = ["numerics.collision_model=koshizuka", "numerics.collision_ratio=0.5", "numerics.guard=0.001",
-          "numerics.shifting=false", "numerics.surface_cone=false"]  # as the earlier cases were measured
 CASES = {
     "default (mixed, corrected, guard 0.99, shifting, dynamic collision, scan cone)": [],
     "case 1 (pnd, gamma 0.2, standard force: the previous default)": [
