@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from taichi_mps.scene.schema import Probe as ProbeCfg
-from taichi_mps.scene.probes import Probe
+from taichi_mps.scene.probes import Probe, plan_kernel
 from taichi_mps.state import FLUID, WALL
 
 
@@ -125,3 +125,42 @@ def test_pressure_sensor_area_average(dim):
     got = probe(snap(np.full(len(x), 1000.0), wet))
     assert 0.0 < got < 1000.0 and got == pytest.approx(1000.0 * frac, rel=1e-12)
     assert probe(snap(np.full(len(x), 1000.0), np.zeros(len(x), bool))) == 0.0
+
+
+@pytest.mark.parametrize("dims", [1, 2])
+def test_plan_kernel_has_unit_integral(dims):
+    """The depth gauge's kernel against a trapezoidal quadrature of the line (plane)."""
+    R = 0.3
+    g = np.linspace(-R, R, 4001)
+    if dims == 1:
+        total = np.trapezoid(plan_kernel(np.abs(g), R, 1), g)
+    else:
+        X, Y = np.meshgrid(g, g)
+        total = np.trapezoid(np.trapezoid(plan_kernel(np.hypot(X, Y), R, 2), g), g)
+    assert total == pytest.approx(1.0, abs=1e-5)
+
+
+@pytest.mark.parametrize("dim, tol", [(2, 0.004), (3, 0.006)])
+@pytest.mark.parametrize("offset", [0.0, 0.23, 0.5])
+def test_depth_gauge_reads_still_water_depth(dim, tol, offset):
+    """Still water 12 layers deep (a cell-centred lattice) reads 12 l0 at a gauge anywhere
+    against the lattice; a broken sheet above it (8 full layers, one every 1.8 l0) adds its
+    water, 8 l0, where the contiguous gauge reads its top, 14.4 l0 higher."""
+    from helpers import lattice
+    l0 = 0.01
+    side = 24
+    ij = lattice(dim, side).astype(float)
+    x = (ij[ij[:, -1] < 12] + 0.5) * l0
+    gauge = [(side / 2 + offset) * l0] + ([(side / 2 + 0.37) * l0] if dim == 3 else [])
+    snap = {"x": x, "kind": np.full(len(x), FLUID, np.int32)}
+    cfg = ProbeCfg(name="H", kind="water_level", x=gauge, level="depth")
+    probe = Probe(cfg, l0, dim, 1000.0, snap["x"], snap["kind"], re_nd=2.1, beta=0.97)
+    assert probe(snap) == pytest.approx(12 * l0, rel=tol)
+    sheet = (ij[ij[:, -1] < 8] + 0.5) * l0
+    sheet[:, -1] = (13.3 + 1.8 * ij[ij[:, -1] < 8][:, -1]) * l0
+    broken = np.vstack([x, sheet])
+    snap2 = {"x": broken, "kind": np.full(len(broken), FLUID, np.int32)}
+    assert probe(snap2) == pytest.approx(20 * l0, rel=tol)
+    contiguous = Probe(ProbeCfg(name="H", kind="water_level", x=gauge), l0, dim, 1000.0,
+                       snap2["x"], snap2["kind"], re_nd=2.1, beta=0.97)
+    assert contiguous(snap2) == pytest.approx(26.4 * l0, rel=1e-9)

@@ -123,7 +123,8 @@ def test_default_row_of_the_matrix(tmp_path, f64):
 
 def test_spheric2_metrics_of_the_experiment_itself_are_zero():
     """The SPHERIC test 2 harness against its own reference: zero height error at every
-    gauge, zero P1 peak-time error; and a run 5 cm too high has 5 cm RMS error."""
+    gauge, zero P1 peak-time error; and a run 5 cm too high has 5 cm RMS error (2 cm for
+    depth gauges 2 cm low, the contiguous ones untouched)."""
     from taichi_mps.validate import spheric2
 
     exp = spheric2.read_csv(spheric2.reference_file())
@@ -135,6 +136,12 @@ def test_spheric2_metrics_of_the_experiment_itself_are_zero():
     assert m["p1_peak_error"] == 0.0 and 0.3 < m["p1_peak_t_exp"] < 0.7
     high = dict(cols, **{g: [h + 0.05 for h in cols[g]] for g in spheric2.GAUGES})
     assert all(v == pytest.approx(0.05, rel=1e-9) for v in spheric2.metrics(high, exp)["rms"].values())
+    assert m["rms_depth"] == {}
+    # the equivalent-depth gauges, where the run has them, are scored on their own columns
+    deep = dict(cols, **{g + spheric2.DEPTH: [h - 0.02 for h in cols[g]] for g in spheric2.GAUGES})
+    md = spheric2.metrics(deep, exp)
+    assert all(v == pytest.approx(0.02, rel=1e-9) for v in md["rms_depth"].values())
+    assert all(v == pytest.approx(0.0, abs=1e-12) for v in md["rms"].values())
 
 
 def test_spheric2_event_delays_recover_a_known_shift():

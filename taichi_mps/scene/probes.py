@@ -23,7 +23,16 @@ still water of depth H reads exactly H (fluid blocks are cell-centred lattices).
                       the vertical line: ``contiguous`` (default) -- the top of the column
                       connected to the lowest of them, a vertical gap over 2 l0 ending it, so
                       spray and a jet passing overhead do not count (what a wave gauge
-                      sees); ``highest`` -- the highest of them.
+                      sees); ``highest`` -- the highest of them; ``depth`` -- the
+                      equivalent depth, the fluid's volume per unit plan area at x,
+                      h = sum_j l0^d W(|x_j' - x|) (x_j' a particle's horizontal coordinates,
+                      W the Wendland C2 kernel of the d-1 horizontal dimensions, support
+                      DEPTH_SUPPORT l0, normalised to unit integral): the integral over the
+                      vertical of the water fraction that a volume-of-fluid code reports as the
+                      height, so a thin or broken sheet counts by its water, not its top (still
+                      water of depth H reads H to 0.6% at any gauge position, tests/test_probes.py;
+                      a gauge closer than DEPTH_SUPPORT l0 to a wall reads low, the wall side
+                      of its disc being dry).
 * ``front``           leading fluid particle's distance from a back wall's inner face
                       (``body = "connected"``: of the largest connected body's, :mod:`.bodies`).
 * ``kinetic_energy``  sum 1/2 rho l0^d |u|^2 over fluid particles.
@@ -42,6 +51,9 @@ from .energy import kinetic_energy
 
 PRESSURE_METHODS = ("nearest_wall", "kernel")
 BODY_LINK = 1.5  # in l0: neighbours on the lattice (1 l0) and a compressed diagonal (1.41) link
+# in l0: the depth gauge's averaging radius: a still lattice's reading is within 0.4% (2D) /
+# 0.6% (3D) of its depth at any gauge position (2 l0: 1.6% / 3.8%), tests/test_probes.py
+DEPTH_SUPPORT = 3.0
 
 # kind -> function(probe, snap) -> float; one function per kind, registered below
 _KINDS: Dict[str, Callable] = {}
@@ -166,12 +178,27 @@ def _surface_median(pr, snap):
     return float(np.median(tops) + 0.5 * pr.l0)
 
 
+def plan_kernel(r, support, dims):
+    """Wendland C2 kernel of ``dims`` (1 or 2) dimensions with compact support ``support``,
+    normalised so that its integral over the line (plane) is 1: W = (5/4R) (1-q)^3 (1+3q) in
+    1D, (7/(pi R^2)) (1-q)^4 (1+4q) in 2D, q = r/R < 1 (Wendland 1995; Dehnen & Aly 2012,
+    table 1)."""
+    q = np.minimum(np.asarray(r, np.float64) / support, 1.0)
+    if dims == 1:
+        return 1.25 / support * (1 - q) ** 3 * (1 + 3 * q)
+    return 7.0 / (np.pi * support ** 2) * (1 - q) ** 4 * (1 + 4 * q)
+
+
 @probe_kind("water_level")
 def _water_level(pr, snap):
     xf = _fluid_x(snap)
     if not len(xf):
         return float("nan")
     dist = np.sqrt(((xf[:, :-1] - np.asarray(pr.cfg.x)) ** 2).sum(1))
+    if pr.cfg.level == "depth":
+        support = DEPTH_SUPPORT * pr.l0
+        near = dist < support
+        return float(pr.l0 ** pr.dim * plan_kernel(dist[near], support, pr.dim - 1).sum())
     near = dist < pr.l0
     if not near.any():
         return 0.0

@@ -151,8 +151,9 @@ class Probe:
                        doc="pressure: the nearest wall particle, or the weighted mean within re_nd")
     x: Optional[List[float]] = spec(None, kind=list, optional=True, units="m",
                                     doc="water_level: horizontal position")
-    level: str = spec("contiguous", kind=str, choices=("contiguous", "highest"),
-                      doc="water_level: top of the water column connected to the bed, or highest particle")
+    level: str = spec("contiguous", kind=str, choices=("contiguous", "highest", "depth"),
+                      doc="water_level: top of the water column connected to the bed, highest particle, "
+                          "or the equivalent depth (the water's volume per unit plan area, within 3 l0)")
     wall: Optional[float] = spec(None, kind=float, optional=True, units="m",
                                  doc="front: x of the back wall's inner face")
     body: str = spec("leading", kind=str, choices=("leading", "connected"),

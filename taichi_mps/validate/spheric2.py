@@ -4,7 +4,9 @@ H1-H4 and the pressures P1, P3 on the obstacle's front face.
 
 Gauge naming is Kleefsman's (H1 x = 0.496 m, H2 0.992, H3 1.488, H4 2.638 in the reservoir);
 the raw file's H1/H3 columns are swapped with respect to it (see the data file's header).
-Metrics over 0 <= t <= 6 s (or the run's end): RMS error of each water height [m]; the time
+Metrics over 0 <= t <= 6 s (or the run's end): RMS error of each water height [m] (the
+contiguous column of :mod:`taichi_mps.scene.probes`; where the run has the H*_depth gauges, the
+equivalent depth's too, reported beside it); the time
 of P1's first peak in the run and in the experiment, and its relative error; the run's largest
 energy growth.  P1's first peak is the largest P1 within PEAK_AFTER = 0.05 s of the impact, the
 first sample above 0.3 of the measured maximum over t <= 1 s (the experiment's rise takes
@@ -49,6 +51,9 @@ DATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data")
 # Kleefsman's gauge -> the column of the raw file
 GAUGES = {"H1": "H3_orig_x0.496_m", "H2": "H2_orig_x0.992_m", "H3": "H1_orig_x1.488_m", "H4": "H4_orig_x2.638_m"}
 T_END = 6.0
+# the suffix of the shipped scene's second set of gauges, H1_depth..H4_depth: the same positions
+# read as the equivalent depth (probe level "depth"), beside the contiguous column the targets use
+DEPTH = "_depth"
 SENSORS = ("P1", "P2", "P3", "P4", "P5", "P6", "P7", "P8")
 SENSOR_MIN_PEAK = 1000.0
 IMPACT_WINDOW = 1.0
@@ -128,13 +133,15 @@ def metrics(cols, exp):
     t = np.asarray(cols["t"], float)
     end = min(T_END, float(t[-1]))
     sel = exp["t_s"] <= end
-    rms = {}
+    rms, rms_depth = {}, {}
     for g, col in GAUGES.items():
         rms[g] = rms_error(t, cols[g], exp["t_s"][sel], exp[col][sel])
+        if g + DEPTH in cols:
+            rms_depth[g] = rms_error(t, cols[g + DEPTH], exp["t_s"][sel], exp[col][sel])
     thr = IMPACT_FRACTION * float(np.max(exp["P1_Pa"][exp["t_s"] <= IMPACT_WINDOW]))
     t_exp = first_peak(exp["t_s"], exp["P1_Pa"], thr)
     t_sim = first_peak(t, cols["P1"], thr)
-    return {"rms": rms, "end": end, "p1_peak_t": t_sim, "p1_peak_t_exp": t_exp,
+    return {"rms": rms, "rms_depth": rms_depth, "end": end, "p1_peak_t": t_sim, "p1_peak_t_exp": t_exp,
             "p1_peak_error": (t_sim - t_exp) / t_exp, "p1_peak": float(np.max(cols["P1"])),
             "p1_max_t": window_max(t, cols["P1"]), "p1_max_t_exp": window_max(exp["t_s"], exp["P1_Pa"]),
             "energy_growth_max": max_energy_growth(cols), "lags": lags(cols, exp)}
@@ -209,6 +216,12 @@ def run(out_dir, execute, quick=False, plots=True, reuse=False, l0_3d=()):
                + [f"{m['p1_peak_t']:.3f}", f"{m['p1_peak_t_exp']:.3f}", f"{100 * m['p1_peak_error']:+.1f}%",
                   f"{m['p1_max_t']:.3f}", f"{m['p1_max_t_exp']:.3f}",
                   f"{100 * m['energy_growth_max']:+.2f}%"]])
+    if m["rms_depth"]:
+        rep.table("The same gauges read as the equivalent depth (the water's volume per unit plan area "
+                  "within 3 l0, probes H1_depth..H4_depth): RMS error [m] over the same window, beside "
+                  "the contiguous column's above (the targets' reading)",
+                  [f"{g} RMS [m]" for g in m["rms_depth"]] + [f"{g} contiguous [m]" for g in m["rms_depth"]],
+                  [[f"{m['rms_depth'][g]:.4f}" for g in m["rms_depth"]] + [f"{m['rms'][g]:.4f}" for g in m["rms_depth"]]])
     if m["lags"]:
         rep.table("Event timing: the run's delay tau, the shift that best matches the measured height "
                   "in the window (h_run(t + tau) against h_exp(t), 5 ms steps), and the height RMS "
