@@ -16,8 +16,6 @@ import os
 
 import numpy as np
 
-LEVELS = ("contiguous", "highest", "depth")
-
 
 def main():
     a = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -25,7 +23,7 @@ def main():
     a.add_argument("--spheric2", action="store_true", help="score against the SPHERIC test 2 measurement")
     args = a.parse_args()
     from taichi_mps.io.vtk import read_pvd, read_vtp
-    from taichi_mps.scene.probes import Probe
+    from taichi_mps.scene.probes import WATER_LEVELS as LEVELS, Probe
     from taichi_mps.scene.schema import Probe as ProbeCfg
 
     summ = json.load(open(os.path.join(args.run_dir, "summary.json")))

@@ -50,6 +50,7 @@ from .bodies import largest_body
 from .energy import kinetic_energy
 
 PRESSURE_METHODS = ("nearest_wall", "kernel")
+WATER_LEVELS = ("contiguous", "highest", "depth")
 BODY_LINK = 1.5  # in l0: neighbours on the lattice (1 l0) and a compressed diagonal (1.41) link
 # in l0: the depth gauge's averaging radius: a still lattice's reading is within 0.4% (2D) /
 # 0.6% (3D) of its depth at any gauge position (2 l0: 1.6% / 3.8%), tests/test_probes.py

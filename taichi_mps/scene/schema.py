@@ -25,7 +25,7 @@ from ..options import spec
 from ..render.colors import FIELDS as COLOR_FIELDS
 from ..solver.settings import Health, Numerics, Physics, check_rules
 from .mesh import AXES
-from .probes import PRESSURE_METHODS, PROBE_KINDS
+from .probes import DEPTH_SUPPORT, PRESSURE_METHODS, PROBE_KINDS, WATER_LEVELS
 
 try:
     import tomllib
@@ -151,9 +151,9 @@ class Probe:
                        doc="pressure: the nearest wall particle, or the weighted mean within re_nd")
     x: Optional[List[float]] = spec(None, kind=list, optional=True, units="m",
                                     doc="water_level: horizontal position")
-    level: str = spec("contiguous", kind=str, choices=("contiguous", "highest", "depth"),
+    level: str = spec("contiguous", kind=str, choices=WATER_LEVELS,
                       doc="water_level: top of the water column connected to the bed, highest particle, "
-                          "or the equivalent depth (the water's volume per unit plan area, within 3 l0)")
+                          f"or the equivalent depth (the water's volume per unit plan area, within {DEPTH_SUPPORT:g} l0)")
     wall: Optional[float] = spec(None, kind=float, optional=True, units="m",
                                  doc="front: x of the back wall's inner face")
     body: str = spec("leading", kind=str, choices=("leading", "connected"),

@@ -38,6 +38,7 @@ import os
 import numpy as np
 
 from ..scene.catalog import resolve_scene
+from ..scene.probes import DEPTH_SUPPORT
 from ..scene.schema import load_scene
 from .lobovsky import read_csv, validation_dir
 from .report import Report
@@ -218,7 +219,7 @@ def run(out_dir, execute, quick=False, plots=True, reuse=False, l0_3d=()):
                   f"{100 * m['energy_growth_max']:+.2f}%"]])
     if m["rms_depth"]:
         rep.table("The same gauges read as the equivalent depth (the water's volume per unit plan area "
-                  "within 3 l0, probes H1_depth..H4_depth): RMS error [m] over the same window, beside "
+                  f"within {DEPTH_SUPPORT:g} l0, probes H1_depth..H4_depth): RMS error [m] over the same window, beside "
                   "the contiguous column's above (the targets' reading)",
                   [f"{g} RMS [m]" for g in m["rms_depth"]] + [f"{g} contiguous [m]" for g in m["rms_depth"]],
                   [[f"{m['rms_depth'][g]:.4f}" for g in m["rms_depth"]] + [f"{m['rms'][g]:.4f}" for g in m["rms_depth"]]])
