@@ -5,8 +5,8 @@ RMS of each against the SPHERIC test 2 measurement at the snapshots' times.
     python benchmarks/gauges_from_snapshots.py RUN_DIR [--spheric2]
 
 RUN_DIR: a run folder with ``particles/particles.pvd`` (``run.snapshot_interval`` > 0) and
-``summary.json``; its gauges are the scene's ``water_level`` probes as recorded there (the
-``*_depth`` copies skipped: every gauge is read all three ways here).  The snapshots are
+``summary.json``; its gauges are the scene's ``water_level`` probes as recorded there (those
+of level ``depth`` skipped as copies: every gauge is read all three ways here).  The snapshots are
 sparser than probes.csv (dam_break_3d: 0.05 s against 0.01 s), so the RMS differs from the
 harness's by the sampling; compare readings with each other, not with the report.
 """
@@ -29,12 +29,12 @@ def main():
     summ = json.load(open(os.path.join(args.run_dir, "summary.json")))
     cfg = summ["config"]
     l0, dim = float(cfg["particles"]["l0"]), int(cfg["particles"]["dim"])
-    gauges = {p["name"]: p["x"] for p in cfg["probe"]
-              if p["kind"] == "water_level" and not p["name"].endswith("_depth")}
+    gauges = {p["name"]: p["x"] for p in cfg["probe"] if p["kind"] == "water_level" and p["level"] != "depth"}
     entries = read_pvd(os.path.join(args.run_dir, "particles", "particles.pvd"))
     first = read_vtp(entries[0][1])
-    probes = {(g, lev): Probe(ProbeCfg(name=g, kind="water_level", x=list(x), level=lev), l0, dim, 1000.0,
-                              first["Points"][:, :dim], first["kind"], re_nd=2.1, beta=0.97)
+    probes = {(g, lev): Probe(ProbeCfg(name=g, kind="water_level", x=list(x), level=lev), l0, dim,
+                              cfg["physics"]["rho"], first["Points"][:, :dim], first["kind"],
+                              re_nd=cfg["numerics"]["re_nd"], beta=cfg["numerics"]["beta"])
               for g, x in gauges.items() for lev in LEVELS}
     t = np.array([e[0] for e in entries])
     h = {k: np.empty(len(entries)) for k in probes}
@@ -53,8 +53,8 @@ def main():
             ref = np.interp(t, exp["t_s"], exp[spheric2.GAUGES[g]])
             early = t <= 2.0
             print(f"{g}: " + "  ".join(
-                f"{lev} RMS {np.sqrt(((h[(g, lev)] - ref) ** 2).mean()):.4f} m "
-                f"(0-2 s {np.sqrt(((h[(g, lev)] - ref)[early] ** 2).mean()):.4f})" for lev in LEVELS))
+                f"{lev} RMS {spheric2.rms_error(t, h[(g, lev)], t, ref):.4f} m "
+                f"(0-2 s {spheric2.rms_error(t, h[(g, lev)], t[early], ref[early]):.4f})" for lev in LEVELS))
     else:
         for g in gauges:
             print(f"{g}: " + "  ".join(f"{lev} mean {h[(g, lev)].mean():.4f} m max {h[(g, lev)].max():.4f}"

@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 
+from helpers import lattice
 from taichi_mps.scene.schema import Probe as ProbeCfg
 from taichi_mps.scene.probes import Probe, plan_kernel
 from taichi_mps.state import FLUID, WALL
@@ -146,7 +147,6 @@ def test_depth_gauge_reads_still_water_depth(dim, tol, offset):
     """Still water 12 layers deep (a cell-centred lattice) reads 12 l0 at a gauge anywhere
     against the lattice; a broken sheet above it (8 full layers, one every 1.8 l0) adds its
     water, 8 l0, where the contiguous gauge reads its top, 14.4 l0 higher."""
-    from helpers import lattice
     l0 = 0.01
     side = 24
     ij = lattice(dim, side).astype(float)
