@@ -91,7 +91,9 @@ class Numerics:
                             "The default keeps the correction to nearly isotropic neighbourhoods: in "
                             "one-sided ones (free surface, surge front) the corrected force creates "
                             "energy (dam break: +2.8% of the releasable energy at 1e-3, +1.6% at 0.9, "
-                            "+0.11% at 0.99)")
+                            "+0.11% at 0.99; with the default's shifting and walls at 0.5 l0: +1.15% "
+                            "at 0.9, +0.79% at 0.95 (+1.06% at half the spacing), README: "
+                            "Validation)")
     surface_support: float = spec(1.0, kind=float, lo=1.0, hi=2.0,
                                   doc="cap of the factor alpha_i = 1/lambda_min(d C_i/n0) that scales the "
                                       "standard pressure force on a free-surface particle (where the guard "
