@@ -3,6 +3,7 @@ against a finite difference of n itself, and the ECS terms' switching."""
 import numpy as np
 import pytest
 
+from taichi_mps.solver import ops
 from taichi_mps.solver.params import SolverParams
 from taichi_mps.solver.simulation import Simulation
 from taichi_mps.state import FLUID
@@ -75,3 +76,37 @@ def test_ecs_is_off_at_rest_and_stronger_than_hs_under_compression(dim, f64):
     b_ecs, _, _ = _source_b(x, u, dim, l0, dt, "ecs")
     assert (b_hs[active] < 0).all()                      # compression: lap p < 0, p > 0
     assert (b_ecs[active] < b_hs[active]).all()
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_source_guard_sets_the_divergence_guard_alone(dim, f64):
+    """The divergence source is rho/dt times the corrected divergence (eq. 22 with eq. 17) under
+    numerics.source_guard: on a jittered block (its faces one-sided) it equals the operator's
+    own divergence at that guard, not at numerics.guard, and the two guards differ on the
+    block's faces, so the check can tell them apart.  source_guard's default is guard."""
+    l0, dt, rho = 0.1, 1e-3, 1000.0
+    x, rng = _block(dim, 5, jitter=0.1)
+    v = rng.normal(size=x.shape)
+
+    def b_at(**kw):
+        p = SolverParams(dim=dim, l0=l0, source="divergence", nu=0.0, **kw)
+        sim = Simulation(x, np.full(len(x), FLUID), p, [-1.0] * dim, [2.0] * dim)
+        sim.rebuild_neighbours()
+        sim.state.v.from_numpy(v)
+        sim.kernels.number_density()
+        sim.ppe.mark_rows(dt)
+        sim.ppe.source(dt, "divergence", True, p.gamma)
+        out = -sim.ppe.rhs.to_numpy()[:len(x)], sim.ppe.active.to_numpy()[:len(x)].astype(bool)
+        sim.release()
+        return out
+
+    assert SolverParams(dim=dim, l0=l0, guard=0.7).source_guard == 0.7
+    b, active = b_at(guard=0.99, source_guard=0.5)
+    div_src = ops.divergence(x, v, l0, method="corrected", guard=0.5)
+    div_force = ops.divergence(x, v, l0, method="corrected", guard=0.99)
+    assert active.sum() > 0.2 * len(x)
+    scale = rho / dt * np.abs(div_src[active]).max()
+    assert np.abs(b[active] - rho / dt * div_src[active]).max() < 1e-8 * scale
+    assert np.abs(div_src[active] - div_force[active]).max() > 1e-3 * np.abs(div_src[active]).max()
+    b_default, _ = b_at(guard=0.5)
+    assert np.array_equal(b_default, b)

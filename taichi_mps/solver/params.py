@@ -47,6 +47,8 @@ class _Resolved:
         object.__setattr__(self, "gravity", tuple(float(c) for c in self.gravity))
         if self.gamma is None:
             object.__setattr__(self, "gamma", 0.2 if self.source == "pnd" else 0.05)
+        if self.source_guard is None:
+            object.__setattr__(self, "source_guard", self.guard)
 
     @classmethod
     def from_sections(cls, dim, l0, physics: Physics, numerics: Numerics) -> "SolverParams":

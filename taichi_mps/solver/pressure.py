@@ -68,7 +68,7 @@ class PressureSystem(backend.FieldOwner):
         self.cone_h = min(operators.CONE_H_RATIO * p.l0, 0.5 * p.re_max)
         self.rho = p.rho
         self.compressibility = p.compressibility
-        self.guard = p.guard
+        self.guard = p.source_guard
         fb = self._open_fields()
         self.active = ti.field(ti.i32)
         self.surface = ti.field(ti.i32)

@@ -87,13 +87,21 @@ class Numerics:
     cg_max_iter: int = spec(2000, kind=int, lo=1, hi=10**7, doc="iterations per pressure solve")
     guard: float = spec(0.99, kind=float, lo=0.0, hi=1.0,
                         doc="det C / (tr C/d)^d below which the corrected gradient (eq. 17; source "
-                            "divergence and pressure force) falls back to the standard one (eq. 1). "
+                            "divergence, unless source_guard is set, and pressure force) falls back to "
+                            "the standard one (eq. 1). "
                             "The default keeps the correction to nearly isotropic neighbourhoods: in "
                             "one-sided ones (free surface, surge front) the corrected force creates "
                             "energy (dam break: +2.8% of the releasable energy at 1e-3, +1.6% at 0.9, "
                             "+0.11% at 0.99; with the default's shifting and walls at 0.5 l0: +1.15% "
                             "at 0.9, +0.79% at 0.95 (+1.06% at half the spacing), README: "
                             "Validation)")
+    source_guard: Optional[float] = spec(None, kind=float, lo=0.0, hi=1.0, optional=True,
+                                         doc="the guard of the source's corrected divergence alone (eq. 22 "
+                                             "with eq. 17); default: guard, as before the setting existed. The "
+                                             "energy the correction creates in one-sided neighbourhoods is the "
+                                             "pressure force's: with walls at 0.5 l0, 0.9 here keeps "
+                                             "dam_break_2d's energy at or below E0 where guard 0.9 raises it by "
+                                             "1.15% (README: Validation)")
     surface_support: float = spec(1.0, kind=float, lo=1.0, hi=2.0,
                                   doc="cap of the factor alpha_i = 1/lambda_min(d C_i/n0) that scales the "
                                       "standard pressure force on a free-surface particle (where the guard "

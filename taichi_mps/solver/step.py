@@ -44,6 +44,8 @@ class StepKernels(backend.FieldOwner):
         self.lam_lap = p.lam_lap
         self.n0_grad = p.n0_grad
         self.guard = p.guard
+        # the adjoint force is minus the adjoint of the source's divergence: its guard
+        self.source_guard = p.source_guard
         self.support = p.force_support
         self.corrected_force = p.pressure_gradient == "corrected"
         self.symmetric_force = p.pressure_gradient == "symmetric"
@@ -205,7 +207,7 @@ class StepKernels(backend.FieldOwner):
                 m = ti.Matrix.zero(float, self.dim, self.dim)
                 if k == FLUID or k == WALL:
                     m = operators.divergence_matrix(self.nb, i, self.re_grad, self.n0_grad, M_SOLVE,
-                                                    self.adjoint_corrected, self.guard)
+                                                    self.adjoint_corrected, self.source_guard)
                 self.minv[i] = m
         for i in range(self.capacity):
             a = ti.Vector.zero(float, self.dim)
