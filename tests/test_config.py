@@ -163,3 +163,17 @@ def test_solver_combination_is_a_scene_error(tmp_path):
     assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
     assert "numerics.preconditioner" in r.stderr and "pair_weights" in r.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_resolved_defaults_follow_their_settings_through_with_():
+    """gamma defaults after the source and source_guard after guard; a copy made by with_
+    re-resolves them, and keeps them where they were set."""
+    from taichi_mps.solver.params import SolverParams
+
+    p = SolverParams(dim=2, l0=0.01)
+    assert (p.gamma, p.source_guard) == (0.05, p.guard)
+    q = p.with_(source="pnd", guard=0.5)
+    assert (q.gamma, q.source_guard, q.guard) == (0.2, 0.5, 0.5)
+    r = SolverParams(dim=2, l0=0.01, gamma=0.1, source_guard=0.9).with_(source="pnd", guard=0.5)
+    assert (r.gamma, r.source_guard) == (0.1, 0.9)
+    assert p.with_(cg_max_iter=10).with_(guard=0.7).source_guard == 0.7

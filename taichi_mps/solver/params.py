@@ -45,10 +45,15 @@ class _Resolved:
         if not self.gravity:
             object.__setattr__(self, "gravity", (0.0,) * (self.dim - 1) + (-9.81,))
         object.__setattr__(self, "gravity", tuple(float(c) for c in self.gravity))
+        # settings whose default is another's value; with_ re-resolves them
+        defaulted = []
         if self.gamma is None:
             object.__setattr__(self, "gamma", 0.2 if self.source == "pnd" else 0.05)
+            defaulted.append("gamma")
         if self.source_guard is None:
             object.__setattr__(self, "source_guard", self.guard)
+            defaulted.append("source_guard")
+        object.__setattr__(self, "_defaulted", tuple(defaulted))
 
     @classmethod
     def from_sections(cls, dim, l0, physics: Physics, numerics: Numerics) -> "SolverParams":
@@ -60,6 +65,10 @@ class _Resolved:
         return cls(dim=dim, l0=l0, **kw)
 
     def with_(self, **kw) -> "SolverParams":
+        """A copy with ``kw`` changed; a setting left at its resolved default (gamma after
+        source, source_guard after guard) follows the settings it defaults to."""
+        for name in getattr(self, "_defaulted", ()):
+            kw.setdefault(name, None)
         return replace(self, **kw)
 
     # derived -------------------------------------------------------------------------------
