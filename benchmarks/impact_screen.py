@@ -25,7 +25,6 @@ import tempfile
 
 import numpy as np
 
-G, H = 9.81, 0.3
 T_FRONT = (1.4, 2.4)
 
 
@@ -49,6 +48,7 @@ def main():
         sys.exit(rc)
 
     from taichi_mps.io.probes_csv import read
+    from taichi_mps.validate.lobovsky import G, H
 
     with open(os.path.join(out, "sweep.csv")) as fh:
         rows = list(csv.DictReader(fh))

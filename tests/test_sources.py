@@ -25,9 +25,10 @@ def _number_density(x, re):
     return w.sum(1)
 
 
-def _source_b(x, v, dim, l0, dt, source):
-    """b_i of the PPE (lap p = b) on active rows, and the active mask."""
-    p = SolverParams(dim=dim, l0=l0, source=source, nu=0.0)
+def _source_b(x, v, dim, l0, dt, source, **params):
+    """b_i of the PPE (lap p = b) on active rows, and the active mask; ``params``: further
+    solver parameters."""
+    p = SolverParams(dim=dim, l0=l0, source=source, nu=0.0, **params)
     sim = Simulation(x, np.full(len(x), FLUID), p, [-1.0] * dim, [2.0] * dim)
     sim.rebuild_neighbours()
     sim.state.v.from_numpy(v)
@@ -88,25 +89,13 @@ def test_source_guard_sets_the_divergence_guard_alone(dim, f64):
     x, rng = _block(dim, 5, jitter=0.1)
     v = rng.normal(size=x.shape)
 
-    def b_at(**kw):
-        p = SolverParams(dim=dim, l0=l0, source="divergence", nu=0.0, **kw)
-        sim = Simulation(x, np.full(len(x), FLUID), p, [-1.0] * dim, [2.0] * dim)
-        sim.rebuild_neighbours()
-        sim.state.v.from_numpy(v)
-        sim.kernels.number_density()
-        sim.ppe.mark_rows(dt)
-        sim.ppe.source(dt, "divergence", True, p.gamma)
-        out = -sim.ppe.rhs.to_numpy()[:len(x)], sim.ppe.active.to_numpy()[:len(x)].astype(bool)
-        sim.release()
-        return out
-
     assert SolverParams(dim=dim, l0=l0, guard=0.7).source_guard == 0.7
-    b, active = b_at(guard=0.99, source_guard=0.5)
+    b, active, _ = _source_b(x, v, dim, l0, dt, "divergence", guard=0.99, source_guard=0.5)
     div_src = ops.divergence(x, v, l0, method="corrected", guard=0.5)
     div_force = ops.divergence(x, v, l0, method="corrected", guard=0.99)
     assert active.sum() > 0.2 * len(x)
     scale = rho / dt * np.abs(div_src[active]).max()
     assert np.abs(b[active] - rho / dt * div_src[active]).max() < 1e-8 * scale
     assert np.abs(div_src[active] - div_force[active]).max() > 1e-3 * np.abs(div_src[active]).max()
-    b_default, _ = b_at(guard=0.5)
+    b_default, _, _ = _source_b(x, v, dim, l0, dt, "divergence", guard=0.5)
     assert np.array_equal(b_default, b)
