@@ -6,7 +6,7 @@ import pytest
 
 from taichi_mps.solver.params import SolverParams
 from taichi_mps.solver.simulation import Simulation
-from taichi_mps.state import FLUID
+from taichi_mps.state import DUMMY, FLUID, WALL
 
 from helpers import lattice, moment_matrix, pressured_sim
 
@@ -27,13 +27,7 @@ def _flags(dim, scale, surface_eigen, l0=0.1, cone=False, hole=False, jitter=0.0
 
 def _surface(x, p, lo, hi):
     """The PPE's free-surface flags of fluid particles at ``x`` (domain [lo, hi] per axis)."""
-    sim = Simulation(x, np.full(len(x), FLUID), p, [lo] * p.dim, [hi] * p.dim)
-    sim.rebuild_neighbours()
-    sim.kernels.number_density()
-    sim.ppe.mark_rows(1e-3)
-    s = sim.ppe.surface.to_numpy()[:len(x)]
-    sim.release()
-    return s
+    return _surface_kinds(x, np.full(len(x), FLUID), p, lo, hi)
 
 
 @pytest.mark.parametrize("dim", [2, pytest.param(3, marks=pytest.mark.slow)])  # 3D: slow (suite time)
@@ -158,3 +152,57 @@ def test_surface_support_is_capped_at_a_corner(dim, f64):
     dv1, dv2 = (_correction_push(x, pv, corner, s) for s in (1.0, 2.0))
     np.testing.assert_allclose(dv2[corner], 2.0 * dv1[corner], rtol=1e-12)
     np.testing.assert_array_equal(dv2[~corner], dv1[~corner])
+
+
+def _surface_kinds(x, kind, p, lo, hi):
+    """The PPE's free-surface flags of every particle at ``x`` with kinds ``kind`` (domain
+    [lo, hi] per axis)."""
+    sim = Simulation(x, kind, p, [lo] * p.dim, [hi] * p.dim)
+    sim.rebuild_neighbours()
+    sim.kernels.number_density()
+    sim.ppe.mark_rows(1e-3)
+    s = sim.ppe.surface.to_numpy()[:len(x)]
+    sim.release()
+    return s
+
+
+def _wall_slab(dim, l0):
+    """Two wall layers over two dummy layers, l0 apart, top wall layer at height 0."""
+    side = 11 if dim == 2 else 7
+    idx = lattice(dim - 1, side)
+    pts, kinds = [], []
+    for layer, k in ((0, WALL), (1, WALL), (2, DUMMY), (3, DUMMY)):
+        pts.append(np.hstack([idx * l0, np.full((len(idx), 1), -layer * l0)]))
+        kinds.append(np.full(len(idx), k))
+    return np.vstack(pts), np.concatenate(kinds), (side - 1) * l0 / 2
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_spray_surface_frees_a_lone_droplet_at_a_wall_and_nothing_else(dim, f64):
+    """A lone fluid particle in a gap of the wall's top layer (between two wall particles in
+    2D, 0.3 l0 above them; at the centre of four in 3D, in their plane: more than 0.5 l0 from
+    each, where the wall collision at 0.5 l0 lets it come) reaches n* >= beta n0 from the
+    wall and dummy particles alone, so n* does not free it and the PPE would give it the
+    pressure of its approach against a rigid wall; with numerics.spray_surface it is free
+    surface.  Two fluid particles side by side there keep their flags, and so does every
+    particle of a fluid block on the wall."""
+    l0 = 0.1
+    wx, wk, mid = _wall_slab(dim, l0)
+    c = np.full(dim, mid + 0.5 * l0)
+    c[-1] = 0.3 * l0 if dim == 2 else 0.0
+    lone = np.vstack([wx, c[None]])
+    lone_k = np.concatenate([wk, [FLUID]])
+    base = SolverParams(dim=dim, l0=l0)
+    on = base.with_(spray_surface=True)
+    assert _surface_kinds(lone, lone_k, base, -1.0, 2.0)[-1] == 0  # what the setting is for
+    assert _surface_kinds(lone, lone_k, on, -1.0, 2.0)[-1] == 1
+    pair = np.vstack([wx, c[None], (c + np.eye(dim)[0] * l0)[None]])
+    pair_k = np.concatenate([wk, [FLUID, FLUID]])
+    np.testing.assert_array_equal(_surface_kinds(pair, pair_k, base, -1.0, 2.0),
+                                  _surface_kinds(pair, pair_k, on, -1.0, 2.0))
+    side = 5
+    blk = lattice(dim, side) * l0 + np.full(dim, mid - 2 * l0)
+    blk[:, -1] += l0 - (mid - 2 * l0)
+    bx = np.vstack([wx, blk])
+    bk = np.concatenate([wk, np.full(len(blk), FLUID)])
+    np.testing.assert_array_equal(_surface_kinds(bx, bk, base, -1.0, 2.0), _surface_kinds(bx, bk, on, -1.0, 2.0))

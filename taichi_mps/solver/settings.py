@@ -65,6 +65,11 @@ class Numerics:
                                   "below 0.2), so that an interior particle beside a void or a wall is "
                                   "not made Dirichlet (mps/operators.py: scan_cone; on by default, "
                                   "README: Validation)")
+    spray_surface: bool = spec(False, kind=bool,
+                               doc="a fluid particle with no fluid neighbour within re_nd (a lone spray "
+                                   "particle) is free surface whatever its wall and dummy neighbours: a "
+                                   "droplet carries no pressure, and the wall collision, not the PPE, "
+                                   "stops it at a wall (README: Validation, \"Spray at a wall\")")
     source: str = spec("mixed", kind=str, choices=SOURCES,
                        doc="PPE source: pnd (eq. 21), divergence (eq. 22), mixed (divergence + "
                            "gamma x pnd, Tanaka & Masunaga 2010; the default, README: Validation), hs "
