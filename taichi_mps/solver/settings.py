@@ -69,7 +69,8 @@ class Numerics:
                                doc="a fluid particle with no fluid neighbour within re_nd (a lone spray "
                                    "particle) is free surface whatever its wall and dummy neighbours: a "
                                    "droplet carries no pressure, and the wall collision, not the PPE, "
-                                   "stops it at a wall (README: Validation, \"Spray at a wall\")")
+                                   "stops it at a wall (off by default: measured only with the candidate X, "
+                                   "README: Validation, \"Spray at a wall, and X\")")
     source: str = spec("mixed", kind=str, choices=SOURCES,
                        doc="PPE source: pnd (eq. 21), divergence (eq. 22), mixed (divergence + "
                            "gamma x pnd, Tanaka & Masunaga 2010; the default, README: Validation), hs "
