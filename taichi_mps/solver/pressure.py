@@ -115,7 +115,7 @@ class PressureSystem(backend.FieldOwner):
                 if ti.static(self.spray):
                     # walls and dummies alone lift a lone droplet's n* to n0 at a wall: the
                     # PPE then gives it the pressure of its approach speed against a rigid
-                    # wall and throws it off (README: "Spray at a wall")
+                    # wall and throws it off (README: "Spray at a wall, and X")
                     if k == FLUID and surf == 0:
                         if operators.neighbour_count(self.nb, i, self.re_nd, M_FLUID) == 0:
                             surf = 1
