@@ -25,6 +25,18 @@ def _flags(dim, scale, surface_eigen, l0=0.1, cone=False, hole=False, jitter=0.0
     return s, depth
 
 
+def _surface_kinds(x, kind, p, lo, hi):
+    """The PPE's free-surface flags of every particle at ``x`` with kinds ``kind`` (domain
+    [lo, hi] per axis)."""
+    sim = Simulation(x, kind, p, [lo] * p.dim, [hi] * p.dim)
+    sim.rebuild_neighbours()
+    sim.kernels.number_density()
+    sim.ppe.mark_rows(1e-3)
+    s = sim.ppe.surface.to_numpy()[:len(x)]
+    sim.release()
+    return s
+
+
 def _surface(x, p, lo, hi):
     """The PPE's free-surface flags of fluid particles at ``x`` (domain [lo, hi] per axis)."""
     return _surface_kinds(x, np.full(len(x), FLUID), p, lo, hi)
@@ -154,18 +166,6 @@ def test_surface_support_is_capped_at_a_corner(dim, f64):
     np.testing.assert_array_equal(dv2[~corner], dv1[~corner])
 
 
-def _surface_kinds(x, kind, p, lo, hi):
-    """The PPE's free-surface flags of every particle at ``x`` with kinds ``kind`` (domain
-    [lo, hi] per axis)."""
-    sim = Simulation(x, kind, p, [lo] * p.dim, [hi] * p.dim)
-    sim.rebuild_neighbours()
-    sim.kernels.number_density()
-    sim.ppe.mark_rows(1e-3)
-    s = sim.ppe.surface.to_numpy()[:len(x)]
-    sim.release()
-    return s
-
-
 def _wall_slab(dim, l0):
     """Two wall layers over two dummy layers, l0 apart, top wall layer at height 0."""
     side = 11 if dim == 2 else 7
@@ -200,9 +200,9 @@ def test_spray_surface_frees_a_lone_droplet_at_a_wall_and_nothing_else(dim, f64)
     pair_k = np.concatenate([wk, [FLUID, FLUID]])
     np.testing.assert_array_equal(_surface_kinds(pair, pair_k, base, -1.0, 2.0),
                                   _surface_kinds(pair, pair_k, on, -1.0, 2.0))
-    side = 5
-    blk = lattice(dim, side) * l0 + np.full(dim, mid - 2 * l0)
-    blk[:, -1] += l0 - (mid - 2 * l0)
+    corner = np.full(dim, mid - 2 * l0)  # a 5^d block centred over the slab, l0 above its top
+    corner[-1] = l0
+    blk = lattice(dim, 5) * l0 + corner
     bx = np.vstack([wx, blk])
     bk = np.concatenate([wk, np.full(len(blk), FLUID)])
     np.testing.assert_array_equal(_surface_kinds(bx, bk, base, -1.0, 2.0), _surface_kinds(bx, bk, on, -1.0, 2.0))
