@@ -3,7 +3,7 @@ every step from ``--from`` on, the fastest fluid particles (or the one given by 
 with what the pressure solve made of them.
 
     python benchmarks/trace_fastest.py SCENE CHECKPOINT --until T [--from T0] [--set KEY=VALUE ...]
-                                       [--particle I] [--top 2]
+                                       [--particle I] [--top 2] [--removed]
 
 SCENE and the ``--set`` values must be the run's own (the checkpoint's fingerprint is checked,
 as ``--resume`` does); run with ``TI_NUM_THREADS=1`` when the run was made with one thread, so
@@ -11,9 +11,12 @@ that the steps are the same.  Per particle and step: position, speed over the sc
 scale sqrt(2 g H), n*/n0, its PPE row (``surf`` 1: Dirichlet free surface, p = 0; ``act`` 1: an
 unknown), its pressure after the solve and before the clamp of negative pressures (``p_raw``),
 after the clamp (``p``), the PPE source, its fluid and wall neighbours within re_nd, and its
-fluid neighbours' mean raw pressure and free-surface count.  README: "Spray at a wall, and X"
-(the 5 mm trace).  Diagnostic, not physics: it reads the pressure system's fields after each
-solve.
+fluid neighbours' mean raw pressure and free-surface count.  With ``--removed``, instead: every
+fluid particle the step removes (leaked into a wall region, or out of the domain), with its position and
+velocity at the start of that step and its distance to the nearest wall particle.  CHECKPOINT
+``-`` starts the scene from t = 0 instead.  README: "Spray at a wall, and X" (the 5 mm trace;
+the 3D removed particles).  Diagnostic, not physics: it reads the pressure system's fields after
+each solve.
 """
 import argparse
 
@@ -31,6 +34,7 @@ def main():
     a.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY.PATH=VALUE")
     a.add_argument("--particle", type=int, help="trace this particle index instead of the fastest")
     a.add_argument("--top", type=int, default=2, help="how many of the fastest fluid particles")
+    a.add_argument("--removed", action="store_true", help="print the particles each step removes instead")
     a.add_argument("--out", default="renders/trace", help="the resumed run's folder (overwritten)")
     args = a.parse_args()
 
@@ -41,9 +45,10 @@ def main():
     scene.run.end_time = args.until
     backend.init(arch="cpu", precision="f64", quiet=True)
     from taichi_mps.app.runner import Runner
-    from taichi_mps.state import FLUID, REMOVED
+    from taichi_mps.state import FLUID, REMOVED, WALL
 
-    run = Runner(scene, args.out, resume=args.checkpoint, overwrite=True, quiet=True)
+    run = Runner(scene, args.out, resume=None if args.checkpoint == "-" else args.checkpoint, overwrite=True,
+                 quiet=True)
     sim, p = run.sim, run.params
     scale = run.outputs.budget.speed_scale
     solved = {}
@@ -55,6 +60,20 @@ def main():
         # read before the step clamps negative pressures and moves the particles
         solved.update(p_raw=sim.state.p.to_numpy(), surf=ppe.surface.to_numpy(),
                       active=ppe.active.to_numpy(), n=sim.state.n.to_numpy(), rhs=ppe.rhs.to_numpy())
+        return info
+
+    def removed_step(dt=None, timer=None):
+        before = sim.state.to_numpy()
+        info = step(dt, timer)
+        if info.removed:
+            kind = sim.state.kind.to_numpy()
+            walls = before["x"][before["kind"] == WALL]
+            for i in np.where((before["kind"] == FLUID) & (kind == REMOVED))[0]:
+                x, v = before["x"][i], before["v"][i]
+                gap = np.linalg.norm(walls - x, axis=1).min() / p.l0
+                print(f"step {sim.steps} t {sim.time:.5f} removed {i} at ({','.join(f'{c:.4f}' for c in x)}) "
+                      f"u ({','.join(f'{c:+.3f}' for c in v)}) m/s, |u|/s {np.linalg.norm(v) / scale:.3f}, "
+                      f"nearest wall particle {gap:.2f} l0", flush=True)
         return info
 
     def traced_step(dt=None, timer=None):
@@ -82,7 +101,10 @@ def main():
                   f"nb_p_raw {nb_p:.0f} nb_surf {int(solved['surf'][nf].sum())}/{len(nf)}", flush=True)
         return info
 
-    sim._solve, sim.step = traced_solve, traced_step
+    if args.removed:
+        sim.step = removed_step
+    else:
+        sim._solve, sim.step = traced_solve, traced_step
     summ = run.execute()
     print(summ["status"], summ["warnings"])
 
