@@ -29,14 +29,7 @@ def main():
     from taichi_mps.app.runner import run_quiet
     from taichi_mps.validate import forces
 
-    cases = forces.cases
-
-    def with_numerics(quick):
-        return [(label, dict(raw, numerics=dict(raw["numerics"], **numerics)), depth, refs)
-                for label, raw, depth, refs in cases(quick)]
-
-    forces.cases = with_numerics
-    rep, _ = forces.run(args.out, run_quiet, quick=args.quick)
+    rep, _ = forces.run(args.out, run_quiet, quick=args.quick, numerics=numerics)
     print(rep.markdown())
 
 

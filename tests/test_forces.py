@@ -15,6 +15,20 @@ def _case(label, quick=True):
     return next(c for c in vf.cases(quick) if c[0] == label)
 
 
+def test_cases_take_another_method_and_keep_their_dt():
+    """validate forces' cases with further [numerics] values (benchmarks/forces_with.py): every
+    case's scene carries them and keeps its own dt; without them, dt alone (the default method)."""
+    from taichi_mps.scene.schema import scene_from_dict
+
+    plain, other = vf.cases(True), vf.cases(True, {"collision_ratio": 0.5, "dt": 1.0})
+    assert [c[0] for c in plain] == [c[0] for c in other]
+    for (label, raw, _, _), (_, raw_x, _, _) in zip(plain, other):
+        assert list(raw["numerics"]) == ["dt"], label
+        assert raw_x["numerics"] == {"collision_ratio": 0.5, "dt": raw["numerics"]["dt"]}, label
+        sc = scene_from_dict(raw_x, "case.toml")
+        assert sc.numerics.collision_ratio == 0.5 and sc.numerics.dt == raw["numerics"]["dt"]
+
+
 @pytest.mark.parametrize("dim", [2, 3])
 def test_side_wall_force_and_moment_of_prescribed_hydrostatics(precision, dim):
     """1/2 rho g H^2 (x width) and rho g H^3 / 6 on a wall that owns its corners, within 0.5% at

@@ -8,7 +8,8 @@ Each case is measured twice:
 * ``prescribed`` -- the exact hydrostatic field p = rho g (H - z) set on the particles at
   rest (no step taken): the error of the force discretisation alone
   (:mod:`taichi_mps.solver.forces`);
-* ``simulated`` -- the package default method from rest for ``settle`` seconds, the loads
+* ``simulated`` -- the package default method (or ``run``'s further ``numerics``) from rest for
+  ``settle`` seconds, the loads
   averaged over the last half (the pressure noise and the still-water compression of the
   solver included).
 
@@ -49,8 +50,9 @@ def _walls(dim, W, D, T, top, extra=()):
     return walls + list(extra)
 
 
-def cases(quick):
-    """(label, raw scene, depth H, {solid: (component, reference)})."""
+def cases(quick, numerics=None):
+    """(label, raw scene, depth H, {solid: (component, reference)}); ``numerics``: further
+    [numerics] values for every case (another method's loads; the package default without)."""
     out = []
     for dim in (2, 3):
         l0 = (0.02 if quick else 0.01) if dim == 2 else (0.025 if quick else 0.0125)
@@ -60,7 +62,7 @@ def cases(quick):
         settle = (1.0 if quick else 3.0) if dim == 2 else (0.6 if quick else 2.0)
         zero = [0.0] * dim
         base = {"particles": {"dim": dim, "l0": l0}, "physics": {"rho": RHO, "gravity": zero[:-1] + [-G]},
-                "domain": {"lo": [-0.3] * dim, "hi": [0.6] * dim}, "numerics": {"dt": dt},
+                "domain": {"lo": [-0.3] * dim, "hi": [0.6] * dim}, "numerics": dict(numerics or {}, dt=dt),
                 "run": {"end_time": settle, "output_interval": 0.02}, "render": {"frame_interval": 0.0}}
         tank = dict(base, fluid=[{"lo": zero, "hi": ([W, D] if dim == 3 else [W]) + [H]}],
                     wall=_walls(dim, W, D, T, H + 0.1))
@@ -138,11 +140,11 @@ def simulated_loads(scene, out_dir, execute):
     return out, summ
 
 
-def run(out_dir, execute, quick=False, plots=True):
+def run(out_dir, execute, quick=False, plots=True, numerics=None):
     rep = Report(out_dir, "Loads on solids against hydrostatics")
     rep.text(__doc__.split("\n\n", 1)[1])
     rows, results = [], {}
-    for label, raw, depth, refs in cases(quick):
+    for label, raw, depth, refs in cases(quick, numerics):
         folder = os.path.join(out_dir, label.replace(" ", "_").replace(",", ""))
         if "sphere" in refs:
             refs = {"sphere": [("Fz", RHO * G * _sphere(folder))]}
@@ -159,8 +161,9 @@ def run(out_dir, execute, quick=False, plots=True):
                 rows.append([label, f"l0 = {scene.particles.l0:g}, H/l0 = {depth / scene.particles.l0:.0f}",
                              solid, comp, f"{ref:.5g}", f"{a:.5g}", f"{100 * (a / ref - 1):+.2f}%",
                              f"{b:.5g} ± {sd:.2g}", f"{100 * (b / ref - 1):+.2f}%", summ["status"]])
+    method = "the package default method" + (f" with [numerics] {numerics}" if numerics else "")
     rep.table("Loads against hydrostatics (N, N m; 2D per metre). Simulated: mean ± std over the last "
-              "half of the run, the package default method from rest.",
+              f"half of the run, {method} from rest.",
               ["case", "resolution", "solid", "component", "reference", "prescribed p", "error",
                "simulated", "error", "status"], rows)
     rep.write()
