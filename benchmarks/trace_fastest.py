@@ -63,13 +63,15 @@ def main():
         return info
 
     def removed_step(dt=None, timer=None):
-        before = sim.state.to_numpy()
+        # the kinds, positions and velocities before the step: the removed particles' last
+        # state (p and n are not needed here)
+        kind0, x0, v0 = sim.state.kind.to_numpy(), sim.state.x.to_numpy(), sim.state.v.to_numpy()
         info = step(dt, timer)
         if info.removed:
             kind = sim.state.kind.to_numpy()
-            walls = before["x"][before["kind"] == WALL]
-            for i in np.where((before["kind"] == FLUID) & (kind == REMOVED))[0]:
-                x, v = before["x"][i], before["v"][i]
+            walls = x0[kind0 == WALL]
+            for i in np.where((kind0 == FLUID) & (kind == REMOVED))[0]:
+                x, v = x0[i], v0[i]
                 gap = np.linalg.norm(walls - x, axis=1).min() / p.l0
                 print(f"step {sim.steps} t {sim.time:.5f} removed {i} at ({','.join(f'{c:.4f}' for c in x)}) "
                       f"u ({','.join(f'{c:+.3f}' for c in v)}) m/s, |u|/s {np.linalg.norm(v) / scale:.3f}, "

@@ -67,7 +67,7 @@ class _Resolved:
     def with_(self, **kw) -> "SolverParams":
         """A copy with ``kw`` changed; a setting left at its resolved default (gamma after
         source, source_guard after guard) follows the settings it defaults to."""
-        for name in getattr(self, "_defaulted", ()):
+        for name in self._defaulted:
             kw.setdefault(name, None)
         return replace(self, **kw)
 
