@@ -25,16 +25,17 @@ from .errors import SettingError
 
 
 def spec(default=dataclasses.MISSING, *, kind=None, lo=None, hi=None, lo_open=False, hi_open=False,
-         choices=None, optional=False, doc="", param=None, units=""):
+         choices=None, optional=False, doc="", param=None, units="", group=""):
     """A dataclass field with its validation rule and documentation attached as metadata.
 
     ``kind``: ``bool``, ``int``, ``float``, ``str``, ``"vector"`` (numbers, one per axis),
     ``"vector3"``, ``list`` (numbers), ``"points"`` (an array of arrays of numbers, all of
     one length: a polygon's vertices), a section dataclass, or ``(list, Section)`` for an
     array of tables.  ``param``: the name of the solver parameter the field becomes, when
-    it differs from the key."""
+    it differs from the key.  ``group``: the component the setting belongs to (the reference
+    tables are split by it)."""
     meta = dict(kind=kind, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open, choices=choices,
-                optional=optional, doc=doc, param=param, units=units)
+                optional=optional, doc=doc, param=param, units=units, group=group)
     if isinstance(default, list):
         return field(default_factory=lambda d=default: list(d), metadata=meta)
     return field(default=default, metadata=meta)
@@ -217,12 +218,20 @@ def _allowed(m):
     return text.strip() or "—"
 
 
+def _row(prefix, name, f):
+    m = f.metadata
+    doc = m["doc"] + (f" [{m['units']}]" if m.get("units") else "")
+    return (f"| `{prefix}{name}` | {_type_text(m)} | {_default_text(f)} | {_allowed(m)} | "
+            f"{doc.replace('|', '/')} |")
+
+
 def markdown_table(cls, prefix):
-    """The documentation table of section ``cls`` (key, type, default, allowed, meaning)."""
-    rows = ["| key | type | default | allowed | meaning |", "|---|---|---|---|---|"]
+    """The documentation table of section ``cls`` (key, type, default, allowed, meaning); a
+    section whose fields declare groups gets one table per group, in declaration order."""
+    head = ["| key | type | default | allowed | meaning |", "|---|---|---|---|---|"]
+    groups = {}
     for name, f in declared(cls).items():
-        m = f.metadata
-        doc = m["doc"] + (f" [{m['units']}]" if m.get("units") else "")
-        rows.append(f"| `{prefix}{name}` | {_type_text(m)} | {_default_text(f)} | {_allowed(m)} | "
-                    f"{doc.replace('|', '/')} |")
-    return "\n".join(rows)
+        groups.setdefault(f.metadata.get("group") or "", []).append(_row(prefix, name, f))
+    if list(groups) == [""]:
+        return "\n".join(head + groups[""])
+    return "\n\n".join(f"*{g}*\n\n" + "\n".join(head + rows) for g, rows in groups.items())

@@ -12,21 +12,21 @@ from taichi_mps.solver.simulation import Simulation
 from taichi_mps.state import WALL
 
 
-def tank_2d(l0=0.025, width=0.3, depth=0.3, freeboard=0.1, **params):
+def tank_2d(l0=0.025, width=0.3, depth=0.3, freeboard=0.1, method="default", **params):
     fluid = builder.fluid_box([0.0, 0.0], [width, depth], l0)
     walls = builder.tank([0.0, 0.0], [width, depth + freeboard], l0)
     x, kind = builder.combine(fluid, walls)
-    p = SolverParams(dim=2, l0=l0, **params)
+    p = SolverParams.for_method(method, 2, l0, **params)
     lo = [-5 * l0, -5 * l0]
     hi = [width + 5 * l0, depth + freeboard + 0.5]
     return x, kind, p, lo, hi
 
 
-def tank_3d(l0=0.05, width=0.3, depth=0.3, freeboard=0.1, **params):
+def tank_3d(l0=0.05, width=0.3, depth=0.3, freeboard=0.1, method="default", **params):
     fluid = builder.fluid_box([0.0, 0.0, 0.0], [width, width, depth], l0)
     walls = builder.tank([0.0, 0.0, 0.0], [width, width, depth + freeboard], l0)
     x, kind = builder.combine(fluid, walls)
-    p = SolverParams(dim=3, l0=l0, **params)
+    p = SolverParams.for_method(method, 3, l0, **params)
     lo = [-5 * l0] * 3
     hi = [width + 5 * l0, width + 5 * l0, depth + freeboard + 0.5]
     return x, kind, p, lo, hi

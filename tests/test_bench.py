@@ -15,7 +15,8 @@ from taichi_mps.solver.simulation import Simulation
 
 def test_bench_tiny_case_writes_json(tmp_path, f64, capsys):
     out = tmp_path / "bench.json"
-    assert bench.main(["--case", "mpsbasic_2d:0.05", "--steps", "3", "--warmup", "1", "--json", str(out)]) == 0
+    assert bench.main(["--case", "mpsbasic_2d:0.05", "--method", "classical", "--steps", "3", "--warmup", "1",
+                       "--json", str(out)]) == 0
     table = capsys.readouterr().out
     assert "mpsbasic_2d" in table and "p-steps/s" in table
     data = json.loads(out.read_text())
@@ -27,6 +28,7 @@ def test_bench_tiny_case_writes_json(tmp_path, f64, capsys):
                 "list_builds_per_step"):
         assert key in case, key
     assert case["case"] == "mpsbasic_2d" and case["l0"] == 0.05 and case["steps"] == 3
+    assert case["method"] == "classical" and case["dt"] == 2e-3
     assert case["particles"] == sum(case["particles_by_kind"].values())
     assert set(case["phases_ms"]) == set(bench.PHASES)
     assert case["cg_iterations_mean"] > 0 and case["unconverged"] == 0
@@ -46,3 +48,31 @@ def test_bench_case_is_a_normal_run(f64):
         b.step()
     assert np.array_equal(a.state.x.to_numpy(), b.state.x.to_numpy())
     assert np.array_equal(a.state.p.to_numpy(), b.state.p.to_numpy())
+
+
+def test_bench_times_each_method_on_the_same_particles(f64):
+    """Without --method every case runs as the default and the classical preset, on the same
+    fluid (the walls' dummy layers follow each method's largest radius); the classical one is
+    the preset's method."""
+    from taichi_mps.state import FLUID
+
+    cases = bench.select(["mpsbasic_2d:0.05"], ["default", "classical"])
+    assert [c.method for c in cases] == ["default", "classical"]
+    (xa, ka, pa, _, _), (xb, kb, pb, _, _) = (c.make() for c in cases)
+    assert np.array_equal(xa[ka == FLUID], xb[kb == FLUID])
+    assert (pa.method, pa.source, pa.shifting) == ("default", "mixed", True)
+    assert (pb.method, pb.source, pb.shifting, pb.re_nd_ratio) == ("classical", "pnd", False, 3.1)
+
+
+@pytest.mark.parametrize("method", ["default", "classical"])
+def test_every_timed_method_survives_its_benchmark(tmp_path, method, f64):
+    """bench --check: MPS-Basic's dam break at its own l0 = 0.025 m and dt, 2 s (the surge, its
+    run-up on the far wall and the plunging reflected wave), completes with no health warning:
+    the energy never rises by 1% of what the fluid can release, no particle passes 2.5 sqrt(2gH)."""
+    out = tmp_path / "check.json"
+    assert bench.main(["--case", "mpsbasic_2d:0.025", "--method", method, "--check", "2.0",
+                       "--out", str(tmp_path / "runs"), "--json", str(out)]) == 0
+    (r,) = json.loads(out.read_text())["cases"]
+    assert r["status"] == "completed" and r["warnings"] == [], r
+    assert r["end_time"] == 2.0 and r["steps"] >= 2000
+    assert r["max_energy_growth"] < 0.01 and r["max_speed_ratio"] < 2.5

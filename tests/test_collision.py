@@ -1,6 +1,5 @@
 """The dynamic particle collision (solver/collision.py, Jandaghian & Shakibaeinia 2020) against
-the pair algebra it states: its coefficient at a given distance, restitution, the repulsion's
-size and direction, the fluid's momentum on a random cloud; walls left to Koshizuka's model."""
+the pair algebra it states: its coefficient at a given distance, restitution, the fluid's momentum on a random cloud; walls left to Koshizuka's model."""
 import numpy as np
 import pytest
 
@@ -14,7 +13,7 @@ L0 = 0.1
 RHO = 1000.0
 
 
-def _du(x, v, kind, p, dim, dt=1e-3, **params):
+def _du(x, v, kind, p, dim, **params):
     """du of one dynamic-collision pass from the state (x, v, p); nothing moves."""
     sp = SolverParams(dim=dim, l0=L0, collision_model="dynamic", nu=0.0, shifting=False, **params)
     sim = Simulation(x, kind, sp, [-1.0] * dim, [2.0] * dim, v=v)
@@ -24,8 +23,7 @@ def _du(x, v, kind, p, dim, dt=1e-3, **params):
     pp[:n] = p
     sim.state.p.from_numpy(pp)
     col = sim.workers.collision
-    col._pressure_max()
-    col.compute(dt)
+    col.compute()
     du = col.du.to_numpy()[:n].astype(np.float64)
     sim.release()
     return du
@@ -95,24 +93,6 @@ def test_walls_are_left_to_the_fixed_distance_model(dim, f64):
 
 
 @pytest.mark.parametrize("dim", [2, 3])
-def test_separating_pair_is_pushed_apart_by_the_repulsion_pressure(dim, f64):
-    """A pair at rest at 0.8 l0 with pressures 3 and 5 kPa (p_max 5 kPa): each is pushed
-    away from the other by dt/rho p_b r/(r^2 + eta^2), p_b = chi min(lambda |p_i + p_j|,
-    lambda p_max); beyond l0 and with lambda = p_min = 0 nothing happens."""
-    dt, lam, r = 1e-3, 0.2, 0.8 * L0
-    x, v, kind, p = _pair(dim, r, np.zeros(dim), p=(3000.0, 5000.0))
-    du = _du(x, v, kind, p, dim, dt=dt, collision_repulsion=lam)
-    chi = np.sqrt(1.0 / 0.8 - 1.0)
-    pb = chi * min(lam * 8000.0, lam * 5000.0)
-    size = dt / RHO * pb * r / (r * r + (0.1 * L0) ** 2)
-    assert du[0][0] == pytest.approx(-size, rel=1e-12) and du[1][0] == pytest.approx(size, rel=1e-12)
-    assert np.abs(du[:, 1:]).max() == 0.0
-    far = _pair(dim, 1.05 * L0, np.zeros(dim), p=(3000.0, 5000.0))
-    assert np.all(_du(*far, dim, dt=dt, collision_repulsion=lam) == 0.0)
-    assert np.all(_du(x, v, kind, p, dim, dt=dt, collision_repulsion=0.0) == 0.0)
-
-
-@pytest.mark.parametrize("dim", [2, 3])
 def test_random_cloud_conserves_momentum_and_leaves_a_resting_lattice(dim, precision):
     """A jittered, compressed cloud with random velocities and pressures: the pair terms sum
     to zero (total momentum to round-off) while many pairs are changed; a perfect lattice
@@ -162,25 +142,16 @@ def _wall_slider(dim, height, offset, sink=0.5):
 
 @pytest.mark.parametrize("dim", [2, 3])
 @pytest.mark.parametrize("model", ["dynamic", "koshizuka"])
-def test_wall_normal_collision_is_a_smooth_plane(dim, model, f64):
-    """wall_collision = "normal": a particle 0.7 l0 above a flat wall lattice, directly above
-    a wall site, sliding at 1 m/s and sinking at 0.5 m/s, bounces once as off a smooth plane
-    (vertical velocity +e 0.5, sliding velocity kept, however many wall particles are within
-    reach).  A particle 0.6 l0 above it a quarter site behind a wall site, sliding only: the
-    pair form brakes it by the (1 + e) share of its approach to the site ahead (u_x 1 -> 0.82);
-    the normal form leaves u_x within 1% (the estimated normal leans by a few percent off the
-    symmetric positions, a second-order change).  1.2 l0 above the wall nothing happens."""
+def test_wall_collision_acts_along_each_close_pair(dim, model, f64):
+    """A particle 0.6 l0 above a flat wall lattice, a quarter site behind a wall site, sliding
+    at 1 m/s: the pair form brakes it by the (1 + e) share of its approach to the site ahead
+    (u_x 1 -> 0.82 at e = 0.2), whichever model the fluid pairs use.  1.2 l0 above the wall
+    nothing happens."""
     e = 0.2
     kw = dict(collision_model=model, restitution=e)
-    x, v, kind = _wall_slider(dim, 0.7 * L0, 0.0)
-    u = _koshizuka_pass(x, v, kind, dim, wall_collision="normal", **kw)[0]
-    assert u[0] == pytest.approx(1.0, abs=1e-12) and u[-1] == pytest.approx(0.5 * e, abs=1e-12)
-    assert np.all(np.abs(u[1:-1]) < 1e-12)
     x, v, kind = _wall_slider(dim, 0.6 * L0, -0.25, sink=0.0)
     r = np.hypot(0.25, 0.6)
-    pair = _koshizuka_pass(x, v, kind, dim, wall_collision="pair", **kw)[0]
+    pair = _koshizuka_pass(x, v, kind, dim, **kw)[0]
     assert pair[0] == pytest.approx(1.0 - (1.0 + e) * (0.25 / r) ** 2, rel=1e-9)
-    smooth = _koshizuka_pass(x, v, kind, dim, wall_collision="normal", **kw)[0]
-    assert abs(smooth[0] - 1.0) < 0.01 and smooth[0] <= 1.0
     far = _wall_slider(dim, 1.2 * L0, 0.25)
-    assert np.array_equal(_koshizuka_pass(*far, dim, wall_collision="normal", **kw)[0], far[1][0])
+    assert np.array_equal(_koshizuka_pass(*far, dim, **kw)[0], far[1][0])

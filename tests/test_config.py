@@ -59,6 +59,12 @@ BAD = [
     ("[[fluid]]\nlo = [0.6, 0.0]\nhi = [0.63, 0.4]", "fluid[1]: box lo=[0.6, 0.0], hi=[0.63, 0.4] is thinner"),
     ("[[fluid]]\nlo = [0.6, 0.0]\nhi = [0.72, 0.4]", "fluid[1]: size 0.12 along axis 0 is 2.4 particle spacings"),
     ("[[fluid]]\nlo = [0.6, 1.6]\nhi = [0.8, 1.8]", "fluid[1] has 16 particles outside the domain"),
+    ('[numerics]\nmethod = "mps"', 'numerics.method = "mps": expected one of default, classical, iribe_nakaza_1'),
+    ('[numerics]\nmethod = "classical"\nsource_gradient = "standard"',
+     'numerics.source_gradient acts only with numerics.source = "divergence" or "mixed"'),
+    ("[numerics]\nshifting = false\nshifting_max = 0.1", "numerics.shifting_max acts only with numerics.shifting = true"),
+    ("[numerics]\nssor_omega = 1.5", 'numerics.ssor_omega acts only with numerics.preconditioner = "ssor"'),
+    ('[numerics]\nsource = "divergence"\ngamma = 0.1', 'numerics.gamma acts only with numerics.source = "pnd" or "mixed"'),
 ]
 
 
@@ -166,14 +172,68 @@ def test_solver_combination_is_a_scene_error(tmp_path):
 
 
 def test_resolved_defaults_follow_their_settings_through_with_():
-    """gamma defaults after the source and source_guard after guard; a copy made by with_
-    re-resolves them, and keeps them where they were set."""
+    """gamma defaults after the source; a copy made by with_ re-resolves it, and keeps it
+    where it was set."""
     from taichi_mps.solver.params import SolverParams
 
     p = SolverParams(dim=2, l0=0.01)
-    assert (p.gamma, p.source_guard) == (0.05, p.guard)
-    q = p.with_(source="pnd", guard=0.5)
-    assert (q.gamma, q.source_guard, q.guard) == (0.2, 0.5, 0.5)
-    r = SolverParams(dim=2, l0=0.01, gamma=0.1, source_guard=0.9).with_(source="pnd", guard=0.5)
-    assert (r.gamma, r.source_guard) == (0.1, 0.9)
-    assert p.with_(cg_max_iter=10).with_(guard=0.7).source_guard == 0.7
+    assert p.gamma == 0.05
+    assert p.with_(source="pnd").gamma == 0.2
+    assert p.with_(cg_max_iter=10).with_(source="pnd").gamma == 0.2
+    assert SolverParams(dim=2, l0=0.01, gamma=0.1).with_(source="pnd").gamma == 0.1
+
+
+def test_method_preset_fills_what_the_scene_does_not_give(tmp_path, f64):
+    """numerics.method sets a whole method; a key given in the file or by --set overrides it;
+    the resolved configuration records both; SolverParams.for_method is the same method."""
+    from taichi_mps.scene.build import solver_params
+    from taichi_mps.solver.methods import method_settings
+    from taichi_mps.solver.params import SolverParams
+
+    path = scene_file(tmp_path, BASE + '\n[numerics]\nmethod = "classical"\nrestitution = 0.5\n')
+    sc = load_scene(path, ["numerics.dt=2e-3"])
+    preset = method_settings("classical")
+    for key, value in preset.items():
+        if key != "restitution":
+            assert getattr(sc.numerics, key) == value, key
+    assert (sc.numerics.method, sc.numerics.restitution, sc.numerics.dt) == ("classical", 0.5, 2e-3)
+    p = solver_params(sc)
+    assert p == SolverParams.for_method("classical", 2, 0.05, restitution=0.5, dt=2e-3)
+    assert p != SolverParams(dim=2, l0=0.05, restitution=0.5, dt=2e-3)
+    plain = load_scene(scene_file(tmp_path, BASE, "plain.toml"))
+    assert plain.numerics.method == "default" and solver_params(plain) == SolverParams(dim=2, l0=0.05)
+
+
+def test_a_preset_is_not_a_label():
+    """A method name passed to SolverParams without its settings is refused."""
+    from taichi_mps.errors import SettingError
+    from taichi_mps.solver.params import SolverParams
+
+    with pytest.raises(SettingError, match=r'numerics.method = "classical" is applied by SolverParams.for_method'):
+        SolverParams(dim=2, l0=0.01, method="classical")
+    assert SolverParams.for_method("iribe_nakaza_3", 2, 0.01).method == "iribe_nakaza_3"
+
+
+def test_every_preset_is_valid_and_sets_no_key_that_cannot_act():
+    """Each preset's keys are declared [numerics] keys within their ranges, and none of them
+    is one that cannot act under the preset's own values."""
+    from taichi_mps.solver.methods import METHODS, method_settings
+    from taichi_mps.solver.params import SolverParams
+    from taichi_mps.solver.settings import Numerics, check_given
+
+    for name in METHODS:
+        p = SolverParams.for_method(name, 2, 0.01)
+        n = Numerics(**{**method_settings(name), "method": name})
+        check_given(n, set(method_settings(name)))
+        assert p.method == name
+
+
+@pytest.mark.parametrize("method", ["default", "classical", "iribe_nakaza_1"])
+def test_a_resolved_configuration_reloads_as_it_is(tmp_path, method):
+    """summary.json's resolved configuration (every key given) is a scene that loads to the
+    same settings: a key at the value its method gives it is not refused as one that cannot act."""
+    from taichi_mps.scene.schema import scene_from_dict, scene_to_dict
+
+    sc = load_scene(scene_file(tmp_path, BASE), [f"numerics.method={method}"])
+    again = scene_from_dict(scene_to_dict(sc), "summary.json")
+    assert again.numerics == sc.numerics

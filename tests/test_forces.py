@@ -16,7 +16,7 @@ def _case(label, quick=True):
 
 
 def test_cases_take_another_method_and_keep_their_dt():
-    """validate forces' cases with further [numerics] values (benchmarks/forces_with.py): every
+    """validate forces' cases with further [numerics] values (validate forces --set): every
     case's scene carries them and keeps its own dt; without them, dt alone (the default method)."""
     from taichi_mps.scene.schema import scene_from_dict
 
@@ -148,12 +148,11 @@ def test_moment_about_needs_a_name_and_names_are_unique():
 
 
 @pytest.mark.parametrize("dim", [2, 3])
-@pytest.mark.parametrize("support", [1.0, 2.0])
-def test_wall_forces_against_brute_force(dim, support, f64):
+def test_wall_forces_against_brute_force(dim, f64):
     """Every wall particle's force (solver/forces.py) against an independent all-pairs numpy
-    sum, f_j = l0^d/n0 sum_i (p_i + p_j) alpha_i M_i r_ij w_ij / |r_ij|^2, on a jittered fluid
-    block over a wall, random pressures and random free-surface flags: M_i = (C_i/n0)^-1 where
-    the guard admits it, else d I, times alpha_i (numerics.surface_support) on flagged ones."""
+    sum, f_j = l0^d/n0 sum_i (p_i + p_j) M_i r_ij w_ij / |r_ij|^2, on a jittered fluid block
+    over a wall, random pressures and random free-surface flags: M_i = (C_i/n0)^-1 where the
+    guard admits it, else d I."""
     from taichi_mps.mps.weights import lattice_constants
     from taichi_mps.solver.params import SolverParams
     from taichi_mps.state import FLUID, WALL
@@ -166,7 +165,7 @@ def test_wall_forces_against_brute_force(dim, support, f64):
     wall = g[g[:, -1] == 0] if dim == 2 else g[g[:, -1] < 0.5 * l0]
     x = np.vstack([fluid, wall])
     kind = np.concatenate([np.full(len(fluid), FLUID), np.full(len(wall), WALL)])
-    p = SolverParams(dim=dim, l0=l0, nu=0.0, surface_support=support)
+    p = SolverParams(dim=dim, l0=l0, nu=0.0)
     pv = rng.uniform(0.0, 1000.0, len(x))
     flags = (rng.uniform(size=len(x)) < 0.5) & (kind == FLUID)
     sim = pressured_sim(x, kind, p, pv, flags)
@@ -176,21 +175,14 @@ def test_wall_forces_against_brute_force(dim, support, f64):
     re = p.re_grad
     n0 = lattice_constants(dim, l0, re).n0
     ref = np.zeros_like(x)
-    alphas = []
     for i in np.flatnonzero(kind == FLUID):
         nb, wr, C = moment_matrix(x, i, re)
         C = C / n0
         ok = np.linalg.det(C) / (np.trace(C) / dim) ** dim > p.guard
         M = np.linalg.inv(C) if ok else dim * np.eye(dim)
-        if flags[i] and not ok and support > 1.0:
-            alpha = min(support, max(1.0, 1.0 / np.linalg.eigvalsh(dim * C)[0]))
-            alphas.append(alpha)
-            M = M * alpha
         for j, w_ in zip(nb, wr):
             if kind[j] == WALL:
                 ref[j] += l0 ** dim / n0 * (pv[i] + pv[j]) * w_ * (M @ (x[j] - x[i]))
     scale = np.abs(ref).max()
     assert scale > 0
     np.testing.assert_allclose(got, ref, atol=1e-10 * scale)
-    if support > 1.0:
-        assert max(alphas) > 1.2     # the support is exercised, not a trivial alpha = 1

@@ -28,12 +28,10 @@ def run_tank(case, width, depth, until):
 
 @pytest.mark.parametrize("pressure_gradient", ["corrected", "standard"])
 def test_2d_tank_divergence_corrected_source(precision, pressure_gradient):
+    """The seed paper's method (case 3), with its standard force and with the corrected one."""
     width = depth = 0.3
-    # the seed paper's method as it was measured: the correction wherever the guard (1e-3)
-    # admits it, Koshizuka's collision distance 0.5 l0, no shifting
-    case = tank_2d(l0=0.025, width=width, depth=depth, dt=2e-3, source="divergence",
-                   source_gradient="corrected", pressure_gradient=pressure_gradient, guard=1e-3,
-                   collision_model="koshizuka", collision_ratio=0.5, shifting=False)
+    case = tank_2d(l0=0.025, width=width, depth=depth, dt=2e-3, method="iribe_nakaza_3",
+                   pressure_gradient=pressure_gradient)
     sim, ratio, iters, converged = run_tank(case, width, depth, until=1.0)
     half = ratio[len(ratio) // 2:]
     d = sim.to_numpy()
@@ -45,20 +43,14 @@ def test_2d_tank_divergence_corrected_source(precision, pressure_gradient):
     assert 5 < iters.mean() < 200
 
 
-LEGACY = {"guard": 1e-3, "collision_model": "koshizuka", "collision_ratio": 0.5, "shifting": False,
-          "surface_cone": False}  # the earlier methods as measured
-
-
 @pytest.mark.parametrize("method, std_limit", [
-    ({}, 0.02),  # the default: measured std 0.0039 (mean 1.031) here
-    ({"source": "pnd", "gamma": 0.2, "pressure_gradient": "standard", "source_gradient": "standard", **LEGACY},
-     0.10),  # the previous default: measured 0.068
-    pytest.param({"source": "mixed", "gamma": 0.05, "pressure_gradient": "corrected", **LEGACY}, 0.05,
-                 marks=pytest.mark.slow),  # measured 0.018; slow (suite time)
-], ids=["default", "pnd_standard", "mixed_corrected"])
+    ("default", 0.02),      # measured std 0.0039 (mean 1.031) here
+    ("classical", 0.2),     # measured std 0.138 (mean 0.994): the pnd source's noise
+    pytest.param("iribe_nakaza_3", 0.05, marks=pytest.mark.slow),   # slow (suite time)
+])
 def test_3d_tank(f64, method, std_limit):
     width = depth = 0.3
-    case = tank_3d(l0=0.05, width=width, depth=depth, dt=2e-3, **method)
+    case = tank_3d(l0=0.05, width=width, depth=depth, dt=2e-3, method=method)
     sim, ratio, iters, converged = run_tank(case, width, depth, until=0.4)
     half = ratio[len(ratio) // 2:]
     assert converged.all() and sim.removed == 0

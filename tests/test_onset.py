@@ -5,7 +5,7 @@ independent direct solve (a finite-difference Laplace problem in numpy); then th
 pressure and acceleration after the first steps against the series, with the package default
 method, over dim and precision; classical MPS (pnd source) is the contrast that the same
 bounds reject: its pressure is a compressibility response that has not caught up after the
-first steps (README, Validation).
+first steps (README: Validation).
 """
 import numpy as np
 import pytest
@@ -109,10 +109,12 @@ def test_released_column_matches_potential_flow(dim, n, precision):
 @pytest.mark.parametrize("dim,n", sorted(BOUNDS))
 def test_classical_mps_is_rejected_by_the_same_bounds(dim, n, f64):
     """The pnd source's pressure lags the release (it answers compression, which takes steps
-    to build): the bounds above reject it, so they measure the projection, not the setup."""
-    m = onset.measure(dim, H / n, onset.CLASSICAL)
+    to build): the bounds above reject the classical method's interior pressure and its
+    accelerations, so they measure the projection, not the setup (measured, classical preset:
+    2D H/20 p RMS 0.027, a RMS 0.44 g; 3D H/10 0.41, 0.82 g)."""
+    m = onset.measure(dim, H / n, "classical")
     p_rms, floor, a_rms, top = BOUNDS[(dim, n)]
-    assert m["p_rms"] > 2 * p_rms and abs(m["floor_mean"]) > 2 * floor, m
+    assert m["p_rms"] > 2 * p_rms and m["a_rms"] > 2 * a_rms and m["top_rms"] > 2 * top, m
 
 
 # the finer lattices' bounds, same columns (measured: 2D H/40 0.0029 / -0.006 / 0.010 / 0.016,

@@ -216,7 +216,7 @@ SCENE_KEYS = ["numerics.dt", "numerics.source", "numerics.beta", "particles.l0",
 VALID_SETS = [("numerics.source", "pnd"), ("numerics.source", "divergence"), ("numerics.dt", 1e-3),
               ("numerics.collision", True), ("fluid.0.hi", [0.2, 0.2]), ("numerics.courant", 0.2),
               ("numerics.pressure_gradient", "standard"), ("numerics.gamma", 0.1), ("physics.nu", 0.0),
-              ("numerics.surface_count_ratio", 0.85)]
+              ("numerics.method", "classical")]
 
 
 def _values():

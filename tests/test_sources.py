@@ -80,22 +80,20 @@ def test_ecs_is_off_at_rest_and_stronger_than_hs_under_compression(dim, f64):
 
 
 @pytest.mark.parametrize("dim", [2, 3])
-def test_source_guard_sets_the_divergence_guard_alone(dim, f64):
+def test_divergence_source_is_the_guarded_corrected_divergence(dim, f64):
     """The divergence source is rho/dt times the corrected divergence (eq. 22 with eq. 17) under
-    numerics.source_guard: on a jittered block (its faces one-sided) it equals the operator's
-    own divergence at that guard, not at numerics.guard, and the two guards differ on the
-    block's faces, so the check can tell them apart.  source_guard's default is guard."""
+    numerics.guard: on a jittered block (its faces one-sided) it equals the operator's own
+    divergence at that guard, and two guards differ on the block's faces, so the check can
+    tell them apart."""
     l0, dt, rho = 0.1, 1e-3, 1000.0
     x, rng = _block(dim, 5, jitter=0.1)
     v = rng.normal(size=x.shape)
 
-    assert SolverParams(dim=dim, l0=l0, guard=0.7).source_guard == 0.7
-    b, active, _ = _source_b(x, v, dim, l0, dt, "divergence", guard=0.99, source_guard=0.5)
-    div_src = ops.divergence(x, v, l0, method="corrected", guard=0.5)
-    div_force = ops.divergence(x, v, l0, method="corrected", guard=0.99)
+    b, active, _ = _source_b(x, v, dim, l0, dt, "divergence", guard=0.5)
+    div = ops.divergence(x, v, l0, method="corrected", guard=0.5)
+    div_strict = ops.divergence(x, v, l0, method="corrected", guard=0.99)
     assert active.sum() > 0.2 * len(x)
-    scale = rho / dt * np.abs(div_src[active]).max()
-    assert np.abs(b[active] - rho / dt * div_src[active]).max() < 1e-8 * scale
-    assert np.abs(div_src[active] - div_force[active]).max() > 1e-3 * np.abs(div_src[active]).max()
-    b_default, _, _ = _source_b(x, v, dim, l0, dt, "divergence", guard=0.5)
-    assert np.array_equal(b_default, b)
+    scale = rho / dt * np.abs(div[active]).max()
+    assert np.abs(b[active] - rho / dt * div[active]).max() < 1e-8 * scale
+    assert np.abs(div[active] - div_strict[active]).max() > 1e-3 * np.abs(div[active]).max()
+

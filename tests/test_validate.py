@@ -32,21 +32,13 @@ def test_corrected_gradient_converges_and_standard_does_not(f64):
     assert errs[(1, "standard")] > 10 * errs[(1, "corrected")]
 
 
-@pytest.mark.slow  # 3% std not met in 2D (4.0% over 5-10 s on the shipped tank), see README "Validation"
+@pytest.mark.slow
 @pytest.mark.parametrize("label, scene, over, depth, until", [
     ("2D", "hydrostatic_2d", [], 0.5, 1.0),
-    # Known failure, kept visible: at this coarse, quick setting (l0 = 1 m, dt = 0.02 s) the
-    # seed paper's case 4 measures std 13.2% over 2-4 s, 5.5% over 5-10 s and 5.6% over 10-20 s
-    # (mean 0.976), on this commit and on every commit back to c1af7f5 (the last stop's start);
-    # the default method at the same setting: 12.1% / 3.4% / 2.3%. At the shipped 3D setting
-    # (l0 = 0.5 m, dt = 0.004 s, 20 s) case 4 meets it: std 0.98% (README, Validation).
-    pytest.param("3D", "hydrostatic_3d", ["particles.l0=1.0", "numerics.dt=0.02"], 15.0, 4.0,
-                 marks=pytest.mark.xfail(strict=True, reason="case 4 on the coarse quick 3D tank: std 13%, "
-                                                             "not 3% (measured; the full 3D tank meets it)")),
+    ("3D", "hydrostatic_3d", [], 15.0, 4.0),
 ])
-def test_mixed_corrected_method_is_hydrostatic(tmp_path, f64, label, scene, over, depth, until):
-    sc, cols, summ = hydrostatic.run_case(scene, over + [f"run.end_time={until}"] + hydrostatic.CASES["case 4"],
-                                          str(tmp_path), run_quiet)
+def test_default_method_is_hydrostatic(tmp_path, f64, label, scene, over, depth, until):
+    sc, cols, summ = hydrostatic.run_case(scene, over + [f"run.end_time={until}"], str(tmp_path), run_quiet)
     st = hydrostatic.statistics(sc, cols, depth)
     assert summ["status"] == "completed"
     assert abs(st["mean"] - 1) < 0.03 and st["std"] < 0.03, (st["mean"], st["std"])
@@ -56,7 +48,7 @@ def test_mixed_corrected_method_is_hydrostatic(tmp_path, f64, label, scene, over
 @pytest.mark.slow
 def test_full_hydrostatic_report(tmp_path, f64):
     rep, res = hydrostatic.run(str(tmp_path), run_quiet, quick=False, plots=False)
-    st = res[("3D", "case 4")]
+    st = res[("3D", "default")]
     assert abs(st["mean"] - 1) < 0.02 and st["std"] < 0.03 and abs(st["median_err_l0"]) < 0.5
 
 
@@ -81,7 +73,7 @@ def test_lobovsky_targets_shipped_method(tmp_path, f64):
     warnings (so no energy gain), gauge levels within the issue's 0.03 RMS of h/H before the
     reflection returns, sensor-1 impact within 7%.  The impact is one realisation of a chaotic
     event: on the lattice +2.5%, over 6 realisations (fluid moved < 1e-4 l0) +2.0 to +5.7%, in
-    f32 +5.7%, with other CG tolerances up to +6.2% (README, "The impact time is one
+    f32 +5.7%, with other CG tolerances up to +6.2% (docs/studies/2026-12-23-default-method.md, "The impact time is one
     realisation"), so a bound of 3% here would pass or fail by chance; the target is read on
     the realisations' mean (``validate lobovsky --realisations 6``).  The gauges move by <= 0.002
     between realisations."""
@@ -138,7 +130,7 @@ def test_full_lobovsky_report(tmp_path, f64):
 @pytest.mark.slow
 def test_default_row_of_the_matrix(tmp_path, f64):
     """dam_break_2d as shipped (3 s): completed, no warning, E - E0 <= +1% of the releasable
-    energy at every output, speed <= 2.5 sqrt(2 g H), fluid lost <= 0.5% (README, Energy budget)."""
+    energy at every output, speed <= 2.5 sqrt(2 g H), fluid lost <= 0.5% (docs/studies/2026-12-23-default-method.md, "Energy budget")."""
     from taichi_mps.io import probes_csv
     from taichi_mps.scene.catalog import resolve_scene
     from taichi_mps.scene.schema import load_scene
@@ -414,7 +406,7 @@ def test_vendored_spheric2_data_match_the_shared_file():
 def test_full_forces_report(tmp_path, f64):
     """validate forces at its full resolutions: every run completes; with the hydrostatic
     field prescribed every load is within 1% of its analytic value (the simulated loads are
-    reported, README, Loads on solids)."""
+    reported, docs/studies/2026-12-23-default-method.md, "Loads on solids")."""
     from taichi_mps.validate import forces
 
     rep, res = forces.run(str(tmp_path), run_quiet, quick=False)

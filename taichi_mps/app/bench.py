@@ -1,15 +1,19 @@
 """``python -m taichi_mps bench``: timing table of fixed benchmark cases.
 
 Each case runs ``--warmup`` steps (absorbing JIT compilation) and then ``--steps`` timed
-steps, synchronising the device after every phase to attribute time.  Cases:
+steps, synchronising the device after every phase to attribute time.  Every case runs once
+per ``--method`` (``numerics.method`` presets; default: ``default`` and ``classical``).
+Cases, each a shipped scene at a lattice spacing:
 
-* ``mpsbasic_2d`` -- the dam break of MPS-Basic (column 0.25 x 0.5 m, tank 1.0 m, open top,
-  2 wall + 2 dummy layers, rho 1000, nu 1e-6, pnd source gamma 0.2, beta 0.97, collision at
-  0.5 l0, standard gradients) at l0 = 0.025, 0.01, 0.005, 0.0025 with MPS-Basic's dt;
-  CG relative residual 1e-8.
+* ``mpsbasic_2d`` -- MPS-Basic's dam break (``scenes/mpsbasic_2d.toml``) at l0 = 0.025, 0.01,
+  0.005, 0.0025 with MPS-Basic's dt scaled with l0 (1e-3 s at 0.025).
 * ``hydrostatic_3d`` -- the shipped 15 m tank at l0 = 0.5 and 0.25 m; ``dam_break_3d`` (the
   shipped SPHERIC test 2 scene) at l0 = 0.05, 0.025 (CPU) and 0.0125, 0.01 (GPU sizes).
-  These use the project's default method.
+
+``--check T`` runs each selected case and method from t = 0 to T as an ordinary run (every
+health check on, energy budget included) instead of timing steps, and prints its status,
+whole-run particle-steps/s, largest energy growth and speed: a timed configuration is one
+that survives its benchmark (``tests/test_bench.py`` checks mpsbasic_2d at l0 = 0.025).
 """
 import argparse
 import os
@@ -23,8 +27,7 @@ import taichi as ti
 
 from .. import backend
 from ..errors import UsageError
-from ..scene import geometry as builder
-from ..solver.params import SolverParams
+from ..solver.methods import NAMES as METHODS
 from ..solver.settings import PRECONDITIONERS
 from ..solver.simulation import Simulation
 from .args import Parser, backend_args
@@ -36,47 +39,35 @@ PHASES = ("grid", "explicit", "density_surface", "ppe_source", "cg", "pressure_g
 class Case:
     name: str
     l0: float
-    make: object  # () -> (x, kind, params, lo, hi)
+    method: str = "default"
+    overrides: tuple = ()   # further scene overrides (``numerics.KEY=VALUE``)
 
-
-def mpsbasic(l0, dt):
-    def make():
-        fluid = builder.fluid_box([0, 0], [0.25, 0.5], l0)
-        tank = builder.tank([0, 0], [1.0, 0.6], l0, 2, 2)
-        x, kind = builder.combine(fluid, tank)
-        p = SolverParams(dim=2, l0=l0, rho=1000.0, nu=1e-6, source="pnd", gamma=0.2, beta=0.97,
-                         source_gradient="standard", pressure_gradient="standard", collision=True,
-                         collision_model="koshizuka", collision_ratio=0.5, restitution=0.2, dt=dt, cg_tol=1e-8)
-        return x, kind, p, [-0.1, -0.1], [1.1, 1.2]
-    return make
-
-
-def scene_case(name, l0):
-    def make():
-        from ..scene.build import build_particles, solver_params
+    def scene(self, overrides=()):
+        """The case's scene: the shipped scene at l0, with its method and overrides (and
+        ``overrides``)."""
         from ..scene.catalog import resolve_scene
         from ..scene.schema import load_scene
 
-        scene = load_scene(resolve_scene(name), [f"particles.l0={l0}"])
-        x, kind, v = build_particles(scene)
+        sets = [f"particles.l0={self.l0}", f"numerics.method={self.method}"]
+        if self.name == "mpsbasic_2d":
+            sets.append(f"numerics.dt={round(1e-3 * self.l0 / 0.025, 12)!r}")  # MPS-Basic's dt, scaled with l0
+        return load_scene(resolve_scene(self.name), sets + list(self.overrides) + list(overrides))
+
+    def make(self):
+        """(x, kind, params, lo, hi) of the case's scene."""
+        from ..scene.build import build_particles, solver_params
+
+        scene = self.scene()
+        x, kind, _v = build_particles(scene)
         return x, kind, solver_params(scene), scene.domain.lo, scene.domain.hi
-    return make
 
 
-CASES = [
-    Case("mpsbasic_2d", 0.025, mpsbasic(0.025, 1e-3)),
-    Case("mpsbasic_2d", 0.01, mpsbasic(0.01, 4e-4)),
-    Case("mpsbasic_2d", 0.005, mpsbasic(0.005, 2e-4)),
-    Case("mpsbasic_2d", 0.0025, mpsbasic(0.0025, 1e-4)),
-    Case("hydrostatic_3d", 0.5, scene_case("hydrostatic_3d", 0.5)),
-    Case("hydrostatic_3d", 0.25, scene_case("hydrostatic_3d", 0.25)),
-    # the rounded SPHERIC geometry needs l0 dividing 0.05 m: 28k and 125k particles on the
-    # CPU; 0.0125 (~640k) and 0.01 (~1.1M) are the GPU sizes
-    Case("dam_break_3d", 0.05, scene_case("dam_break_3d", 0.05)),
-    Case("dam_break_3d", 0.025, scene_case("dam_break_3d", 0.025)),
-    Case("dam_break_3d", 0.0125, scene_case("dam_break_3d", 0.0125)),
-    Case("dam_break_3d", 0.01, scene_case("dam_break_3d", 0.01)),
-]
+# (case, l0): the rounded SPHERIC geometry needs l0 dividing 0.05 m: 28k and 125k particles on
+# the CPU; 0.0125 (~640k) and 0.01 (~1.1M) are the GPU sizes
+SIZES = [("mpsbasic_2d", 0.025), ("mpsbasic_2d", 0.01), ("mpsbasic_2d", 0.005), ("mpsbasic_2d", 0.0025),
+         ("hydrostatic_3d", 0.5), ("hydrostatic_3d", 0.25),
+         ("dam_break_3d", 0.05), ("dam_break_3d", 0.025), ("dam_break_3d", 0.0125), ("dam_break_3d", 0.01)]
+CASES = [Case(name, l0) for name, l0 in SIZES]
 
 
 class PhaseTimer:
@@ -120,7 +111,7 @@ def run_case(case: Case, steps: int, warmup: int, preconditioner=None, skin=None
     cg_ms = timer.totals["cg"] / steps * 1e3
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     out = {
-        "case": case.name, "l0": case.l0, "particles": n, "particles_by_kind": counts,
+        "case": case.name, "l0": case.l0, "method": case.method, "particles": n, "particles_by_kind": counts,
         "preconditioner": sim.pcg.preconditioner, "skin": p.skin_ratio,
         "list_builds_per_step": (sim.list_builds - builds0) / steps,
         "steps": steps, "dt": p.dt, "ms_per_step": ms, "particle_steps_per_s": n * steps / wall,
@@ -132,6 +123,22 @@ def run_case(case: Case, steps: int, warmup: int, preconditioner=None, skin=None
     }
     sim.release()
     return out
+
+
+def check_case(case: Case, end_time: float, out_dir: str) -> dict:
+    """``case`` run from t = 0 to ``end_time`` as an ordinary run into ``out_dir`` (health
+    checks, energy budget, no frames): its status, warnings and whole-run figures."""
+    from .runner import run_quiet
+
+    scene = case.scene([f"run.end_time={end_time!r}"])
+    scene.render.frame_interval = 0.0
+    s = run_quiet(scene, out_dir)
+    e = s.get("energy") or {}
+    return {"case": case.name, "l0": case.l0, "method": case.method, "end_time": end_time,
+            "status": s["status"], "warnings": s.get("warnings", []), "steps": s.get("steps"),
+            "wall_time_s": s.get("wall_time_s"), "particle_steps_per_s": s.get("particle_steps_per_s"),
+            "max_energy_growth": e.get("max_growth"), "max_speed_ratio": e.get("max_speed_ratio"),
+            "removed": s.get("removed_particles"), "out": out_dir}
 
 
 def field_bytes(sim) -> int:
@@ -168,36 +175,59 @@ def main(argv):
     backend_args(p)
     p.add_argument("--case", action="append", default=None, metavar="NAME[:L0]",
                    help="case name, optionally with l0 (repeatable; default: the 2D cases)")
+    p.add_argument("--method", action="append", choices=METHODS, default=None,
+                   help="numerics.method preset (repeatable; default: default and classical)")
     p.add_argument("--steps", type=_count(1), default=100)
     p.add_argument("--warmup", type=_count(0), default=10)
+    p.add_argument("--check", type=float, default=None, metavar="T",
+                   help="run each case from t = 0 to T with every health check instead of timing steps")
+    p.add_argument("--out", default=os.path.join("renders", "bench"), help="--check: folder of the runs")
     p.add_argument("--json", metavar="FILE")
     p.add_argument("--preconditioner", choices=PRECONDITIONERS, default=None,
                    help="CG preconditioner (default: each case's, i.e. auto)")
     p.add_argument("--skin", type=float, default=None, metavar="L0",
                    help="Verlet skin of the neighbour list in l0 (default: each case's, 0.3; 0: rebuilt every step)")
     a = p.parse_args(argv)
-    cases = select(a.case)
+    if a.check is not None and not a.check > 0:
+        p.error(f"--check {a.check}: expected a positive end time [s]")
+    cases = select(a.case, a.method or ["default", "classical"])
     backend.init(arch=a.arch, precision=a.precision)
     results = []
-    head = (f"{'case':15s} {'l0':>7s} {'particles':>9s} {'F/W/D':>16s} {'ms/step':>8s} {'p-steps/s':>10s} "
-            f"{'CG it':>6s} {'max':>5s} {'ms/it':>6s} {'M':>8s} {'lists':>5s}  phases % (grid expl dens src cg pgrad)  B/particle")
-    print(head)
-    for c in cases:
-        r = run_case(c, a.steps, a.warmup, a.preconditioner, a.skin)
-        results.append(r)
-        k = r["particles_by_kind"]
-        ph = r["phases_ms"]
-        tot = sum(ph.values()) or 1.0
-        share = " ".join(f"{100 * ph[q] / tot:4.0f}" for q in PHASES[:-1])
-        print(f"{r['case']:15s} {r['l0']:7.4g} {r['particles']:9d} {k['fluid']:>6d}/{k['wall']}/{k['dummy']:<5d} "
-              f"{r['ms_per_step']:8.2f} {r['particle_steps_per_s']:10.0f} {r['cg_iterations_mean']:6.1f} "
-              f"{r['cg_iterations_max']:5d} {r['ms_per_cg_iteration']:6.3f} {r['preconditioner']:>8s} {r['list_builds_per_step']:5.2f}  {share}  "
-              f"{r['field_bytes_per_particle']:6.0f}", flush=True)
+    if a.check is not None:
+        print(f"{'case':15s} {'l0':>7s} {'method':>15s} {'status':>24s} {'steps':>6s} {'p-steps/s':>10s} "
+              f"{'E growth':>9s} {'speed':>6s} {'removed':>7s}")
+        for c in cases:
+            r = check_case(c, a.check, os.path.join(a.out, f"{c.name}_{c.l0:g}_{c.method}"))
+            results.append(r)
+            growth = "n/a" if r["max_energy_growth"] is None else f"{r['max_energy_growth']:+.4f}"
+            speed = "n/a" if r["max_speed_ratio"] is None else f"{r['max_speed_ratio']:.2f}"
+            print(f"{c.name:15s} {c.l0:7.4g} {c.method:>15s} {r['status']:>24s} {r['steps'] or 0:6d} "
+                  f"{r['particle_steps_per_s'] or 0:10.0f} {growth:>9s} {speed:>6s} {r['removed'] or 0:7d}", flush=True)
+            for w in r["warnings"]:
+                print(f"    warning: {w}")
+    else:
+        head = (f"{'case':15s} {'l0':>7s} {'method':>15s} {'particles':>9s} {'F/W/D':>16s} {'ms/step':>8s} "
+                f"{'p-steps/s':>10s} {'CG it':>6s} {'max':>5s} {'ms/it':>6s} {'M':>8s} {'lists':>5s}  "
+                f"phases % (grid expl dens src cg pgrad)  B/particle")
+        print(head)
+        for c in cases:
+            r = run_case(c, a.steps, a.warmup, a.preconditioner, a.skin)
+            results.append(r)
+            k = r["particles_by_kind"]
+            ph = r["phases_ms"]
+            tot = sum(ph.values()) or 1.0
+            share = " ".join(f"{100 * ph[q] / tot:4.0f}" for q in PHASES[:-1])
+            print(f"{r['case']:15s} {r['l0']:7.4g} {c.method:>15s} {r['particles']:9d} "
+                  f"{k['fluid']:>6d}/{k['wall']}/{k['dummy']:<5d} {r['ms_per_step']:8.2f} "
+                  f"{r['particle_steps_per_s']:10.0f} {r['cg_iterations_mean']:6.1f} {r['cg_iterations_max']:5d} "
+                  f"{r['ms_per_cg_iteration']:6.3f} {r['preconditioner']:>8s} {r['list_builds_per_step']:5.2f}  "
+                  f"{share}  {r['field_bytes_per_particle']:6.0f}", flush=True)
     if a.json:
         from ..io.atomic import write_json
 
         write_json(a.json, {"machine": machine(), "cases": results})
-    return 0
+    failed = [r for r in results if a.check is not None and r["status"] != "completed"]
+    return 3 if failed else 0
 
 
 def _count(least):
@@ -212,23 +242,23 @@ def _count(least):
     return parse
 
 
-def select(specs):
+def select(specs, methods=("default",)):
+    """The cases named by ``--case`` specs (default: the 2D ones), once per method."""
     if not specs:
-        return [c for c in CASES if c.name == "mpsbasic_2d"]
-    out = []
-    for s in specs:
-        name, _, l0 = s.partition(":")
-        if l0:
-            try:
-                if not float(l0) > 0:
-                    raise ValueError
-            except ValueError:
-                raise UsageError(f"--case {s}: l0 = {l0!r} is not a positive number") from None
-        hits = [c for c in CASES if c.name == name and (not l0 or abs(c.l0 - float(l0)) < 1e-12)]
-        if not hits and name in {c.name for c in CASES} and l0:
-            hits = [Case(name, float(l0), mpsbasic(float(l0), 1e-3 * float(l0) / 0.025)
-                         if name == "mpsbasic_2d" else scene_case(name, float(l0)))]
-        if not hits:
-            raise UsageError(f"--case {s}: expected one of {', '.join(sorted({c.name for c in CASES}))}[:L0]")
-        out += hits
-    return out
+        sizes = [(n, l0) for n, l0 in SIZES if n == "mpsbasic_2d"]
+    else:
+        sizes = []
+        for s in specs:
+            name, _, l0 = s.partition(":")
+            if name not in {n for n, _ in SIZES}:
+                raise UsageError(f"--case {s}: expected one of {', '.join(sorted({n for n, _ in SIZES}))}[:L0]")
+            if l0:
+                try:
+                    if not float(l0) > 0:
+                        raise ValueError
+                except ValueError:
+                    raise UsageError(f"--case {s}: l0 = {l0!r} is not a positive number") from None
+                sizes.append((name, float(l0)))
+            else:
+                sizes += [(n, v) for n, v in SIZES if n == name]
+    return [Case(name, l0, m) for name, l0 in sizes for m in methods]

@@ -9,6 +9,7 @@ import sys
 
 from .. import backend
 from .args import Parser, backend_args, positive
+from ..solver.methods import NAMES as METHODS
 from .runner import run_quiet
 
 CASES = ("gradient", "onset", "hydrostatic", "lobovsky", "dambreak", "spheric2", "forces", "all")
@@ -48,6 +49,26 @@ def prefetch(planned, jobs, arch, precision, reuse=False, ignore=("source_path",
             print(f"[validate] ran {folder}", file=sys.stderr)
 
 
+def numerics_sets(p, sets, method):
+    """``--set`` values (numerics keys only: the method under test) and ``--method`` as scene
+    overrides; the harness labels them in its report."""
+    from ..errors import SceneError
+    from ..scene.schema import parse_override
+
+    out = []
+    for item in sets:
+        try:
+            keys, _ = parse_override(item)
+        except SceneError as exc:
+            p.error(str(exc))
+        if len(keys) != 2 or keys[0] != "numerics":
+            p.error(f"--set {item}: validate takes numerics.KEY=VALUE only (the method under test)")
+        out.append(item)
+    if method:
+        out.append(f"numerics.method={method}")
+    return out
+
+
 def main(argv):
     p = Parser(prog="python -m taichi_mps validate", description="Regenerate the validation reports.")
     p.add_argument("case", nargs="?", default="all", choices=CASES)
@@ -66,12 +87,23 @@ def main(argv):
                    help="lobovsky, spheric2 (and all): also run the default N times per l0 (lobovsky: the gauge "
                         "study; spheric2: the first-impact study), each with its fluid moved by up to 1e-4 l0 "
                         "(particles.jitter, seeds 1..N), and table the impact's spread")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="numerics.KEY=VALUE",
+                   help="every run with this [numerics] value (repeatable; not gradient, onset, hydrostatic)")
+    p.add_argument("--method", choices=METHODS, default=None,
+                   help="every run with this numerics.method preset (as --set numerics.method=NAME)")
     backend_args(p)
     a = p.parse_args(argv)
+    sets = numerics_sets(p, a.sets, a.method)
+    if sets and a.case in ("gradient", "onset", "hydrostatic"):
+        p.error(f"--set and --method apply to lobovsky, dambreak, spheric2, forces (and all), not to {a.case} "
+                f"(it compares the presets itself)")
     if a.realisations < 0:
         p.error(f"--realisations {a.realisations}: expected 0 or more")
     if a.realisations and a.case not in ("lobovsky", "spheric2", "all"):
         p.error(f"--realisations applies to lobovsky, spheric2 (and all), not to {a.case}")
+    if a.case == "all" and sets:
+        print("[validate] --set/--method: gradient, onset and hydrostatic compare their own presets",
+              file=sys.stderr)
     if a.jobs < 1:
         p.error(f"--jobs {a.jobs}: expected at least 1")
     if a.l0_3d and a.case not in ("spheric2", "all"):
@@ -96,26 +128,39 @@ def main(argv):
             from ..validate import lobovsky as m
 
             if a.jobs > 1:
-                prefetch([(sc, d) for _, _, sc, d in m.planned_runs(out, quick=a.quick, realisations=a.realisations)],
+                prefetch([(sc, d) for _, _, sc, d in m.planned_runs(out, quick=a.quick, realisations=a.realisations,
+                                                                    sets=sets)],
                          a.jobs, a.arch, a.precision, a.reuse, m.REUSE_IGNORE)
-            rep, _ = m.run(out, run_quiet, quick=a.quick, reuse=a.reuse or a.jobs > 1, realisations=a.realisations)
+            rep, _ = m.run(out, run_quiet, quick=a.quick, reuse=a.reuse or a.jobs > 1, realisations=a.realisations,
+                           sets=sets)
         elif case == "dambreak":
             from ..validate import dambreak as m
 
-            rep, _ = m.run(out, run_quiet, quick=a.quick, reuse=a.reuse)
+            rep, _ = m.run(out, run_quiet, quick=a.quick, reuse=a.reuse, sets=sets)
         elif case == "spheric2":
             from ..validate import spheric2 as m
 
             if a.jobs > 1:
                 prefetch([(sc, d) for _, _, sc, d in m.planned_runs(out, quick=a.quick, l0_3d=a.l0_3d,
-                                                                    realisations=a.realisations)],
+                                                                    realisations=a.realisations, sets=sets)],
                          a.jobs, a.arch, a.precision, a.reuse, m.REUSE_IGNORE)
             rep, _ = m.run(out, run_quiet, quick=a.quick, reuse=a.reuse or a.jobs > 1, l0_3d=a.l0_3d,
-                           realisations=a.realisations)
+                           realisations=a.realisations, sets=sets)
         else:
             from ..validate import forces as m
 
-            rep, _ = m.run(out, run_quiet, quick=a.quick)
+            rep, _ = m.run(out, run_quiet, quick=a.quick, numerics=_as_numerics(sets))
         print(rep.markdown())
         print(f"[{case}] report: {os.path.join(out, 'report.md')}", file=sys.stderr)
     return 0
+
+
+def _as_numerics(sets):
+    """``numerics.KEY=VALUE`` overrides as a [numerics] table."""
+    from ..scene.schema import parse_override
+
+    out = {}
+    for item in sets:
+        keys, value = parse_override(item)
+        out[keys[1]] = value
+    return out

@@ -31,13 +31,6 @@ def _nd_body(re):
     return body
 
 
-def _count_body():
-    @ti.func
-    def body(i, j, rij, r, acc: ti.template()):
-        acc.s += 1
-    return body
-
-
 def _grad_body(phi, re, corrected):
     @ti.func
     def body(i, j, rij, r, acc: ti.template()):
@@ -166,28 +159,6 @@ def number_density_rate(nb: ti.template(), i, u: ti.template(), re, mask: ti.tem
 
 
 @ti.func
-def neighbour_count(nb: ti.template(), i, re, mask: ti.template()):
-    """Number of neighbours within re (for the neighbour-count free-surface criterion)."""
-    acc = ti.Struct(s=0)
-    nb.for_each_neighbour(i, nb.state.x[i], re, mask, ti.static(_count_body()), acc)
-    return acc.s
-
-
-@ti.func
-def moment_eigen_min(nb: ti.template(), i, re, mask: ti.template()):
-    """Smallest eigenvalue of d C_i / n_i, C_i = sum_j w_ij r_ij (x) r_ij / |r_ij|^2, n_i = sum_j w_ij.
-
-    Its trace is d whatever the spacing, so it measures the shape of the neighbourhood, not
-    its density: 1 on an isotropic one, about 0.74 on the flat free surface of a 2D lattice
-    (re = 2.1 l0), 0 without neighbours.  The free-surface criterion of Marrone et al. (2010,
-    Comput. Methods Appl. Mech. Engrg. 199) on the MPS moment matrix, without their scan cone."""
-    d = ti.static(nb.dim)
-    acc = ti.Struct(C=ti.Matrix.zero(float, d, d), s=0.0)
-    nb.for_each_neighbour(i, nb.state.x[i], re, mask, ti.static(_moment_nd_body(re)), acc)
-    return _shape_eigen_min(acc.C, acc.s)
-
-
-@ti.func
 def _shape_eigen_min(C: ti.template(), s):
     """Smallest eigenvalue of d C / s (C = sum w r (x) r / |r|^2, s = sum w); 0 when s = 0."""
     out = 0.0
@@ -201,7 +172,8 @@ def scan_cone(nb: ti.template(), i, re, h, mask: ti.template()):
     """(lambda_i, empty_i): the free-surface test of Marrone et al. (2010, Comput. Methods
     Appl. Mech. Engrg. 199, section 3.2) on the MPS moment matrix.
 
-    lambda_i is the smallest eigenvalue of d C_i / n_i (:func:`moment_eigen_min`); the normal
+    lambda_i is the smallest eigenvalue of d C_i / n_i (1 on an isotropic neighbourhood, about
+    0.74 on the flat surface of a 2D lattice at re = 2.1 l0, 0 without neighbours); the normal
     is the corrected gradient of a constant's truncation, pointing away from the neighbours,
 
         nu_i = -C_i^{-1} sum_j w_ij r_ij / |r_ij|^2,     n_i = nu_i / |nu_i|,
@@ -300,45 +272,20 @@ def neighbourhood_min(nb: ti.template(), i, phi: ti.template(), re, mask: ti.tem
 
 
 @ti.func
-def support_factor(C: ti.template(), n0, cap):
-    """alpha_i = min(cap, max(1, 1 / lambda_min(d C_i / n0))), C_i = sum w r (x) r / |r|^2.
-
-    The standard gradient's response to a linear field along a unit direction e is
-    e . (d C_i / n0) e; scaled by alpha_i it is exact along i's least-supported direction.
-    On a complete lattice neighbourhood d C_i / n0 = I (alpha = 1); on a flat free surface the
-    top particle has the half-space below it and its own row, and the response along the normal
-    is exactly 1/2 (2D and 3D, any radius: the row adds nothing along the normal): alpha = 2.
-    """
-    lm = _shape_eigen_min(C, n0)
-    out = cap * 1.0
-    if lm * cap > 1.0:
-        out = 1.0 / lm
-    return ti.max(out, 1.0)
-
-
-@ti.func
-def force_matrix_of(C: ti.template(), n0, corrected: ti.template(), guard, support: ti.template(), surface):
+def force_matrix_of(C: ti.template(), n0, corrected: ti.template(), guard):
     """M_i of the pressure force from i's moment sum C_i (see :func:`pressure_gradient`):
-    C_i^{-1} n0 where the guard admits it (corrected), else d I -- times
-    :func:`support_factor` (capped at ``support``) on a free-surface particle (``surface``
-    nonzero) whose C_i the guard rejects, when ``support`` > 1."""
+    C_i^{-1} n0 where the guard admits it (corrected), else d I."""
     d = ti.static(C.n)
     M = ti.Matrix.identity(float, d) * d
-    ok = 0
     if ti.static(corrected):
-        inv, good = moment_matrix_inverse(C, n0, guard)
+        inv, _good = moment_matrix_inverse(C, n0, guard)
         M = inv
-        if good:
-            ok = 1
-    if ti.static(support > 1.0):
-        if surface != 0 and ok == 0:
-            M = M * support_factor(C, n0, support)
     return M
 
 
 @ti.func
 def pressure_gradient(nb: ti.template(), i, p: ti.template(), re, n0, mask: ti.template(),
-                      corrected: ti.template(), guard, support: ti.template(), surface):
+                      corrected: ti.template(), guard):
     """Pressure gradient with the minimum-pressure stabilisation (Koshizuka & Oka 1996).
 
     Eq. (1) or (17) applied to the differences ``p_j - p-hat_i`` where p-hat_i is the minimum
@@ -346,24 +293,15 @@ def pressure_gradient(nb: ti.template(), i, p: ti.template(), re, n0, mask: ti.t
 
         <grad p>_i = M_i (1/n0) sum_j (p_j - p-hat_i) r_ij w_ij / |r_ij|^2,
 
-    M_i = C_i^{-1} (corrected, where the guard admits C_i) or d I (standard).
-
-    Free-surface support (``support`` > 1, on a particle with ``surface`` nonzero where M_i is
-    the standard d I): M_i = alpha_i d I with alpha_i of :func:`support_factor`.  A flat free
-    surface's top particle (p = 0, Dirichlet) sees half its neighbourhood, so the standard
-    gradient gives it half the pressure gradient below it; to carry its weight the top layer
-    then needs twice the hydrostatic gradient, and the whole column below it is raised by
-    about rho g l0 / 2 (2D still tank: +1.4%).  alpha_i is the scalar (direction-preserving, so
-    each pair term stays repulsive) form of the gradient correction (eq. 17) along i's
-    least-supported direction; it is capped at ``support`` (2: a flat surface's exact value)
-    so that a corner, jet tip or spray particle is not pushed harder than a flat surface's.
+    M_i = C_i^{-1} (corrected, where the guard admits C_i) or d I (standard).  A flat free
+    surface's top particle (p = 0) sees half its neighbourhood, so the standard form gives it
+    half the pressure gradient below it and the column below rises by about rho g l0 / 2.
     """
     d = ti.static(nb.dim)
     p_hat = neighbourhood_min(nb, i, p, re, mask)
     acc = ti.Struct(g=ti.Vector.zero(float, d), C=ti.Matrix.zero(float, d, d))
-    nb.for_each_neighbour(i, nb.state.x[i], re, mask,
-                          ti.static(_pgrad_body(p, p_hat, re, corrected or support > 1.0)), acc)
-    M = force_matrix_of(acc.C, n0, corrected, guard, support, surface)
+    nb.for_each_neighbour(i, nb.state.x[i], re, mask, ti.static(_pgrad_body(p, p_hat, re, corrected)), acc)
+    M = force_matrix_of(acc.C, n0, corrected, guard)
     return M @ acc.g / n0
 
 
@@ -371,20 +309,19 @@ def pressure_gradient(nb: ti.template(), i, p: ti.template(), re, n0, mask: ti.t
 def divergence_matrix(nb: ti.template(), i, re, n0, mask: ti.template(), corrected: ti.template(), guard):
     """M_i of the divergence as :func:`divergence` takes it: (div u)_i = sum_j a_ij . (u_j - u_i),
     a_ij = M_i r_ij w_ij / (n0 |r_ij|^2), with M_i = C_i^{-1} (corrected, guarded) or d I: the
-    pressure force's M_i without the free-surface support."""
-    return force_matrix(nb, i, re, n0, mask, corrected, guard, 1.0, 0)
+    pressure force's M_i."""
+    return force_matrix(nb, i, re, n0, mask, corrected, guard)
 
 
 @ti.func
-def force_matrix(nb: ti.template(), i, re, n0, mask: ti.template(), corrected: ti.template(), guard,
-                 support: ti.template(), surface):
+def force_matrix(nb: ti.template(), i, re, n0, mask: ti.template(), corrected: ti.template(), guard):
     """M_i of the pressure force (:func:`pressure_gradient`, :func:`force_matrix_of`), from a
     pass over i's neighbours of ``mask``."""
     d = ti.static(nb.dim)
     acc = ti.Struct(C=ti.Matrix.zero(float, d, d))
-    if ti.static(corrected or support > 1.0):
+    if ti.static(corrected):
         nb.for_each_neighbour(i, nb.state.x[i], re, mask, ti.static(_moment_body(re)), acc)
-    return force_matrix_of(acc.C, n0, corrected, guard, support, surface)
+    return force_matrix_of(acc.C, n0, corrected, guard)
 
 
 @ti.func

@@ -16,7 +16,9 @@ _TITLES = {
     "": "Top level",
     "particles.": "`[particles]` (required)", "domain.": "`[domain]` (required)",
     "[[fluid]] ": "`[[fluid]]` (one or more boxes of fluid)", "[[wall]] ": "`[[wall]]` (tanks and solid boxes)",
-    "physics.": "`[physics]`", "numerics.": "`[numerics]` (the method; shipped scenes leave it at the defaults)",
+    "physics.": "`[physics]`",
+    "numerics.": "`[numerics]` (the method: `method` names a preset, the other keys override it; shipped scenes "
+                 "run the default)",
     "run.": "`[run]`", "[[probe]] ": "`[[probe]]` (one probes.csv column each)", "render.": "`[render]`",
     "render.camera.": "`[render.camera]` (3D)", "health.": "`[health]` (policies `stop` or `warn`, and limits)",
 }

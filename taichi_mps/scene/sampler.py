@@ -12,7 +12,8 @@ Over the lattice sites origin + (k + 1/2) l0 of the shape's bounding box (grown 
   segment: clamped projection), kept as an atomic minimum per site.
 
 Cost O(simplices x sites within reach of each) -- grows with the surface, not the volume.
-Measured on the development machine (2 cores, CPU backend, f64): README, "Mesh geometry".
+Measured on the development machine (2 cores, CPU backend, f64): ``benchmarks/mesh_sampling.py``
+(README, "Geometry and loads").
 """
 import math
 

@@ -23,7 +23,7 @@ from ..errors import SceneError, SettingError
 from ..io.probes_csv import RESERVED
 from ..options import spec
 from ..render.colors import FIELDS as COLOR_FIELDS
-from ..solver.settings import Health, Numerics, Physics, check_rules
+from ..solver.settings import Health, Numerics, Physics, check_given, check_rules, with_method
 from .mesh import AXES
 from .probes import DEPTH_SUPPORT, PRESSURE_METHODS, PROBE_KINDS, WATER_LEVELS
 
@@ -408,7 +408,12 @@ def load_scene(path, overrides=()) -> Scene:
 
 
 def scene_from_dict(raw: dict, path: str = "<scene>") -> Scene:
+    """A validated scene; ``numerics.method``'s preset fills the [numerics] keys not given."""
     c = _Checker(path)
+    given = ()
+    if isinstance(raw, dict) and isinstance(raw.get("numerics"), dict):
+        given = tuple(raw["numerics"])
+        raw = {**raw, "numerics": with_method(raw["numerics"])}
     try:
         scene = options.load_section(Scene, raw, "")
     except SettingError as exc:
@@ -417,6 +422,10 @@ def scene_from_dict(raw: dict, path: str = "<scene>") -> Scene:
         scene.name = os.path.splitext(os.path.basename(path))[0]
     scene.source_path = path
     _check_semantics(scene, c)
+    try:
+        check_given(scene.numerics, given)
+    except SettingError as exc:
+        raise SceneError(f"{path}: {exc}") from None
     return scene
 
 

@@ -5,9 +5,6 @@ The step accelerates fluid particle i by a_i = -(1/rho) <grad p>_i with (eqs. (1
 
     <grad p>_i = (1/n0) sum_j (p_j - p^_i) M_i r_ij w_ij / |r_ij|^2,    M_i = C_i^{-1} or d I,
 
-(times the free-surface support alpha_i on a surface particle, :func:`~taichi_mps.mps.
-operators.pressure_gradient`)
-
 over fluid and wall neighbours.  Written as
 
     <grad p>_i = (1/n0) sum_j (p_i + p_j) M_i r_ij w_ij / |r_ij|^2  -  (p_i + p^_i) (1/n0) sum_j M_i r_ij w_ij / |r_ij|^2,
@@ -37,17 +34,14 @@ from ..state import FLUID, M_SOLVE, M_WALL
 class WallForces(backend.FieldOwner):
     """``f``: the pressure force on every wall particle (zero elsewhere), per :meth:`compute`."""
 
-    def __init__(self, state, nb, p, surface):
-        """``surface``: the PPE's free-surface flags, as the pressure force reads them."""
+    def __init__(self, state, nb, p):
         self.state = state
-        self.surface = surface
         self.nb = nb
         self.dim = state.dim
         self.capacity = state.capacity
         self.re = p.re_grad
         self.n0 = p.n0_grad
         self.guard = p.guard
-        self.support = p.force_support
         self.corrected = p.pressure_gradient == "corrected"
         self.scale = p.l0 ** p.dim / p.n0_grad
         fb = self._open_fields()
@@ -75,6 +69,5 @@ class WallForces(backend.FieldOwner):
             if self.state.kind[i] == FLUID:
                 # M_i over the neighbours the pressure gradient uses (fluid and wall)
                 acc = ti.Struct(M=operators.force_matrix(self.nb, i, self.re, self.n0, M_SOLVE,
-                                                          ti.static(self.corrected), self.guard,
-                                                          ti.static(self.support), self.surface[i]))
+                                                          ti.static(self.corrected), self.guard))
                 self.nb.for_each_neighbour(i, self.state.x[i], self.re, M_WALL, ti.static(self._pair_body()), acc)

@@ -233,7 +233,7 @@ FIXES = {
     "particle": "reduce dt or numerics.courant; a particle squeezed between walls also does this",
     "the pressure solve": "raise numerics.cg_max_iter or numerics.cg_tol, or reduce dt",
     "lost": "enlarge [domain], close the tank, or raise health.lost_fraction if the splash is expected",
-    "energy": "reduce dt or numerics.courant; the method creates energy in this flow (see README Validation)",
+    "energy": "reduce dt or numerics.courant; the method creates energy in this flow (README: Validation)",
     "speed": "reduce dt or numerics.courant; isolated particles are being accelerated",
 }
 

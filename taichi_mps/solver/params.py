@@ -14,6 +14,7 @@ from dataclasses import replace
 from ..errors import SettingError
 from ..mps.weights import lattice_constants
 from ..options import check_fields, declared
+from .methods import METHODS, method_settings
 from .settings import Numerics, Physics, check_rules
 
 # fluid + wall particles from which ``auto`` picks the two-level preconditioner (the
@@ -22,13 +23,15 @@ TWOLEVEL_MIN_UNKNOWNS = 3000
 
 _SECTIONS = (Physics, Numerics)
 _PREFIX = {Physics: "physics", Numerics: "numerics"}
+# scene key -> parameter name, where they differ (re_nd -> re_nd_ratio)
+_PARAM = {name: f.metadata["param"] for name, f in declared(Numerics).items() if f.metadata.get("param")}
 
 
 def _param_fields():
     out = []
     for sec in _SECTIONS:
         for name, f in declared(sec).items():
-            out.append((f.metadata.get("param") or name, object, dataclasses.field(default=f.default)))
+            out.append((f.metadata.get("param") or name, f.type, dataclasses.field(default=f.default)))
     return out
 
 
@@ -41,18 +44,22 @@ class _Resolved:
         if not (isinstance(self.l0, (int, float)) and self.l0 > 0 and math.isfinite(self.l0)):
             raise SettingError("particles.l0", f"particles.l0 = {self.l0!r}: expected a positive number")
         check_fields(self, _SECTIONS, _PREFIX.get)
+        if self.method != "default":
+            # a preset is applied by for_method (or a scene): refuse one that is only a label
+            defaults = declared(Numerics)
+            moved = [k for k, v in method_settings(self.method).items() if v != defaults[k].default]
+            if moved and all(getattr(self, _PARAM.get(k, k)) == defaults[k].default for k in moved):
+                raise SettingError("numerics.method", f'numerics.method = "{self.method}" is applied by '
+                                                      f'SolverParams.for_method("{self.method}", dim, l0, ...)')
         check_rules(self.dim, self.gravity, self)
         if not self.gravity:
             object.__setattr__(self, "gravity", (0.0,) * (self.dim - 1) + (-9.81,))
         object.__setattr__(self, "gravity", tuple(float(c) for c in self.gravity))
-        # settings whose default is another's value; with_ re-resolves them
+        # a setting whose default is another's value; with_ re-resolves it
         defaulted = []
         if self.gamma is None:
             object.__setattr__(self, "gamma", 0.2 if self.source == "pnd" else 0.05)
             defaulted.append("gamma")
-        if self.source_guard is None:
-            object.__setattr__(self, "source_guard", self.guard)
-            defaulted.append("source_guard")
         object.__setattr__(self, "_defaulted", tuple(defaulted))
 
     @classmethod
@@ -64,9 +71,20 @@ class _Resolved:
                 kw[f.metadata.get("param") or name] = getattr(obj, name)
         return cls(dim=dim, l0=l0, **kw)
 
+    @classmethod
+    def for_method(cls, method: str, dim: int, l0: float, **kw) -> "SolverParams":
+        """The parameters of ``numerics.method`` preset ``method``
+        (:mod:`~taichi_mps.solver.methods`), ``kw`` (parameter names) overriding it.
+        ``SolverParams(...)`` itself is the ``default`` method."""
+        if method not in METHODS:
+            raise SettingError("numerics.method", f'numerics.method = "{method}": expected one of '
+                                                  + ", ".join(METHODS))
+        preset = {_PARAM.get(k, k): v for k, v in method_settings(method).items()}
+        return cls(dim=dim, l0=l0, method=method, **{**preset, **kw})
+
     def with_(self, **kw) -> "SolverParams":
         """A copy with ``kw`` changed; a setting left at its resolved default (gamma after
-        source, source_guard after guard) follows the settings it defaults to."""
+        source) follows the setting it defaults to."""
         for name in self._defaulted:
             kw.setdefault(name, None)
         return replace(self, **kw)
@@ -108,18 +126,6 @@ class _Resolved:
     def lam_lap(self) -> float:
         return lattice_constants(self.dim, self.l0, self.re_lap).lam
 
-    @property
-    def force_support(self) -> float:
-        """The free-surface support's cap as the pressure force applies it: ``surface_support``
-        for the standard and corrected forces, 1 (off) for the symmetric and adjoint ones."""
-        return float(self.surface_support) if self.pressure_gradient in ("standard", "corrected") else 1.0
-
-    @property
-    def surface_count_min(self) -> int:
-        if self.surface_count_ratio <= 0:
-            return 0
-        return int(math.ceil(self.surface_count_ratio * lattice_constants(self.dim, self.l0, self.re_nd).count))
-
     def resolved_preconditioner(self, device_arch: str, unknowns: int = TWOLEVEL_MIN_UNKNOWNS) -> str:
         """``auto``: the two-level preconditioner on a CPU backend with stored pair weights
         and at least ``TWOLEVEL_MIN_UNKNOWNS`` fluid + wall particles (``unknowns``),
@@ -149,4 +155,5 @@ SolverParams = dataclasses.make_dataclass(
     namespace={"__module__": __name__})
 SolverParams.__doc__ = """Parameters of the MPS step: ``dim``, ``l0`` and every [physics] and
 [numerics] setting (see :mod:`~taichi_mps.solver.settings` for each one's meaning, default
-and range; ``SolverParams(dim=2, l0=0.01, source="pnd")``)."""
+and range; ``SolverParams(dim=2, l0=0.01, source="pnd")`` is the default method with one key
+changed, ``SolverParams.for_method("classical", dim=2, l0=0.01)`` a named method)."""

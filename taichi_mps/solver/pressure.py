@@ -28,7 +28,7 @@ import taichi as ti
 
 from .. import backend
 from ..mps import operators
-from ..state import FLUID, M_ALL, M_FLUID, M_SOLVE, WALL
+from ..state import FLUID, M_ALL, M_SOLVE, WALL
 from ..mps.weights import weight
 
 
@@ -61,15 +61,12 @@ class PressureSystem(backend.FieldOwner):
         self.n0_grad = p.n0_grad
         self.lap_coef = 2.0 * self.dim / (p.lam_lap * p.n0_lap)
         self.beta_n0 = p.beta * p.n0_nd
-        self.count_min = p.surface_count_min  # 0 disables the neighbour-count criterion
-        self.eigen_min = p.surface_eigen      # 0 disables the moment-matrix criterion
         self.cone = p.surface_cone
-        self.spray = p.spray_surface
         # within the neighbour list's reach (re_max) whatever the radii
         self.cone_h = min(operators.CONE_H_RATIO * p.l0, 0.5 * p.re_max)
         self.rho = p.rho
         self.compressibility = p.compressibility
-        self.guard = p.source_guard
+        self.guard = p.guard
         fb = self._open_fields()
         self.active = ti.field(ti.i32)
         self.surface = ti.field(ti.i32)
@@ -89,9 +86,8 @@ class PressureSystem(backend.FieldOwner):
     # ---- free surface and diagonal -------------------------------------------------------
     @ti.kernel
     def mark_rows(self, dt: float):
-        """Free surface (n*_i < beta n0, or too few neighbours, or a one-sided neighbourhood;
-        with ``surface_cone`` only where the scan cone is empty; with ``spray_surface`` also a
-        fluid particle without fluid neighbours) and the operator diagonal."""
+        """Free surface (n*_i < beta n0; with ``surface_cone`` only where the scan cone of
+        Marrone et al. 2010 is empty) and the operator diagonal."""
         for i in range(self.capacity):
             k = self.state.kind[i]
             act = 0
@@ -100,25 +96,11 @@ class PressureSystem(backend.FieldOwner):
                 surf = 0
                 if self.state.n[i] < self.beta_n0:
                     surf = 1
-                if ti.static(self.count_min > 0):
-                    if operators.neighbour_count(self.nb, i, self.re_nd, M_ALL) < self.count_min:
-                        surf = 1
-                if ti.static(self.eigen_min > 0):
-                    if k == FLUID and surf == 0:
-                        if operators.moment_eigen_min(self.nb, i, self.re_nd, M_ALL) < self.eigen_min:
-                            surf = 1
                 if ti.static(self.cone):
                     if k == FLUID and surf == 1:
                         lam, empty = operators.scan_cone(self.nb, i, self.re_nd, self.cone_h, M_ALL)
                         if lam >= operators.CONE_EIGEN_MIN and empty == 0:
                             surf = 0
-                if ti.static(self.spray):
-                    # walls and dummies alone lift a lone droplet's n* to n0 at a wall: the
-                    # PPE then gives it the pressure of its approach speed against a rigid
-                    # wall and throws it off (README: "Spray at a wall, and X")
-                    if k == FLUID and surf == 0:
-                        if operators.neighbour_count(self.nb, i, self.re_nd, M_FLUID) == 0:
-                            surf = 1
                 act = 1 - surf
             self.surface[i] = surf
             self.active[i] = act

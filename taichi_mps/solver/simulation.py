@@ -53,7 +53,12 @@ class StepInfo:
     health: Optional[HealthReport] = None
 
 
-def _no_timer(phase):
+# the phases of a step, in order, at whose ends a timer and the observers are called; "step"
+# is the end of the whole step (time and counters advanced, StepInfo in ``sim.last``)
+PHASES = ("grid", "explicit", "density_surface", "ppe_source", "cg", "pressure_gradient", "step")
+
+
+def _no_mark(phase):
     pass
 
 
@@ -118,6 +123,7 @@ class Simulation:
         self.undo_buffer = StateBuffer(self.state)
         self.health = HealthCheck(self.state, self.undo_buffer, params.l0, solids)
         self._saved = None
+        self._observers = []
         # Particles outside the domain at start are removed now, not in the middle of a step.
         self.removed += self.rebuild_neighbours()
 
@@ -128,7 +134,7 @@ class Simulation:
             self.workers.release()
         nlist = NeighbourList(self.state, self.grid, self.radius, entries)
         ppe = PressureSystem(self.state, self.grid, nlist, p, store_weights=p.pair_weights)
-        self.workers = Workers(nlist=nlist, ppe=ppe, kernels=StepKernels(self.state, nlist, p, ppe.surface),
+        self.workers = Workers(nlist=nlist, ppe=ppe, kernels=StepKernels(self.state, nlist, p),
                                shifting=Shifting(self.state, nlist, ppe.surface, p) if p.shifting else None,
                                collision=(DynamicCollision(self.state, nlist, p)
                                           if p.collision and p.collision_model == "dynamic" else None))
@@ -236,15 +242,38 @@ class Simulation:
         """max |u| over the fluid (one device reduction)."""
         return self.workers.kernels.max_speed()
 
+    def add_observer(self, observer: Callable[["Simulation", str], None]):
+        """Call ``observer(sim, phase)`` at the end of every phase of every step (:data:`PHASES`:
+        "cg" is after the solve and before negative pressures are clamped, "step" after the
+        counters advanced).  An observer reads the state (``to_numpy``, the PPE's fields) and
+        must not change it; it is how a trace follows a run without patching the step."""
+        self._observers.append(observer)
+
+    def remove_observer(self, observer):
+        self._observers.remove(observer)
+
+    def _marker(self, timer):
+        if not self._observers:
+            return timer
+        observers = tuple(self._observers)
+
+        def mark(phase):
+            if timer is not None:
+                timer(phase)
+            for ob in observers:
+                ob(self, phase)
+        return mark
+
     def step(self, dt: Optional[float] = None, timer=None) -> StepInfo:
         """Advance one semi-implicit step (see :mod:`.step` for the sequence).
 
-        ``timer``, if given, is called as ``timer(phase)`` after each phase (the benchmark
-        synchronises the device there); ``None`` in normal runs.
+        ``timer``, if given, is called as ``timer(phase)`` after each phase but the last (the
+        benchmark synchronises the device there); ``None`` in normal runs.  Observers
+        (:meth:`add_observer`) are called after every phase.
         """
         p = self.params
         dt = self.choose_dt() if dt is None else float(dt)
-        mark = timer or _no_timer
+        mark = self._marker(timer) or _no_mark
         self.undo_buffer.save()
         self._saved = (self.time, self.steps, self.removed, self.cg_iterations_total, self.unconverged, self.last)
         removed = self.refresh_neighbours()
@@ -282,6 +311,9 @@ class Simulation:
         self.cg_iterations_total += info.iterations
         self.unconverged += 0 if info.converged else 1
         self.last = StepInfo(self.steps, self.time, dt, info, removed, pinned, health)
+        if self._observers:
+            for ob in tuple(self._observers):
+                ob(self, "step")
         return self.last
 
     def undo(self):
@@ -352,7 +384,7 @@ class Simulation:
         self.removed += self.refresh_neighbours()
         w = self.workers
         if w.forces is None:
-            w.forces = WallForces(self.state, w.nlist, self.params, w.ppe.surface)
+            w.forces = WallForces(self.state, w.nlist, self.params)
         w.forces.compute()
         return w.forces.f.to_numpy()
 

@@ -1,10 +1,9 @@
 """The semi-implicit MPS step, one physical term per kernel (Koshizuka & Oka 1996; Iribe &
-Nakaza §2(2)).  The :class:`~taichi_mps.simulation.Simulation` calls them in order:
+Nakaza §2(2)).  The :class:`~taichi_mps.solver.simulation.Simulation` calls them in order:
 
 1. :meth:`StepKernels.explicit`   eqs. (6), (7): u* = u + dt (nu lap u + g), r* = r + dt u*
 2. :meth:`StepKernels.collision`  Koshizuka's collision model below alpha*l0 (against walls
-   and dummies only with ``numerics.collision_model = "dynamic"``; against them along the
-   wall's normal with ``numerics.wall_collision = "normal"``)
+   and dummies only with ``numerics.collision_model = "dynamic"``)
 3. :meth:`StepKernels.number_density`   n*_i at r* (eq. (4)), every kind present
 4. PPE (:mod:`pressure`) and its solve (:mod:`linalg`)
 5. :meth:`StepKernels.clamp_negative`   p = max(p, 0)
@@ -18,19 +17,16 @@ import taichi as ti
 
 from .. import backend
 from ..mps import operators
-from ..mps.weights import weight
 from ..state import FLUID, M_ALL, M_DUMMY, M_FLUID, M_SOLVE, M_WALL, REMOVED, WALL
 from .collision import normal_impulse
 
 
 @ti.data_oriented
 class StepKernels(backend.FieldOwner):
-    def __init__(self, state, nb, p, surface):
+    def __init__(self, state, nb, p):
         """``nb`` -- the Verlet list, or the grid itself -- serves every neighbour loop;
-        its radius covers every one used here.  ``surface``: the PPE's free-surface flags
-        (:class:`~taichi_mps.solver.pressure.PressureSystem`), read by the pressure force."""
+        its radius covers every one used here."""
         self.state = state
-        self.surface = surface
         self.nb = nb
         self.dim = state.dim
         self.capacity = state.capacity
@@ -44,20 +40,14 @@ class StepKernels(backend.FieldOwner):
         self.lam_lap = p.lam_lap
         self.n0_grad = p.n0_grad
         self.guard = p.guard
-        # the adjoint force is minus the adjoint of the source's divergence: its guard
-        self.source_guard = p.source_guard
-        self.support = p.force_support
         self.corrected_force = p.pressure_gradient == "corrected"
         self.symmetric_force = p.pressure_gradient == "symmetric"
         self.adjoint_force = p.pressure_gradient == "adjoint"
         self.adjoint_corrected = p.source_gradient == "corrected"
         self.coll_dist = p.collision_ratio * p.l0
-        # the pair pass's partners: fluid ones unless the dynamic model (solver/collision.py)
-        # collides fluid pairs, after the correction; walls and dummies unless
-        # wall_collision = "normal" collides with them in a pass of its own
-        self.wall_normal = p.wall_collision == "normal"
-        self.coll_mask = ((M_FLUID if p.collision_model == "koshizuka" else 0)
-                          | (0 if self.wall_normal else M_WALL | M_DUMMY))
+        # the pair pass's partners: walls and dummies, and fluid ones unless the dynamic model
+        # (solver/collision.py) collides fluid pairs, after the correction
+        self.coll_mask = (M_FLUID if p.collision_model == "koshizuka" else 0) | M_WALL | M_DUMMY
         self.restitution = p.restitution
         fb = self._open_fields()
         self.acc = ti.Vector.field(self.dim, float)
@@ -101,48 +91,16 @@ class StepKernels(backend.FieldOwner):
                 acc.dv += du
         return body
 
-    def _wall_normal_body(self):
-        dist = self.coll_dist
-        re = self.re_nd
-
-        @ti.func
-        def body(i, j, rij, r, acc: ti.template()):
-            w = weight(r, re)
-            acc.nw += w * rij / r
-            acc.vw += w * self.state.v[j]
-            acc.ws += w
-            if r < dist:
-                acc.close = 1
-        return body
-
     @ti.kernel
     def _pair_collision(self):
         for i in range(self.capacity):
             dv = ti.Vector.zero(float, self.dim)
-            if ti.static(self.coll_mask != 0):  # nothing left for the pair pass: dynamic + normal
-                if self.state.kind[i] == FLUID:
-                    acc = ti.Struct(dv=ti.Vector.zero(float, self.dim))
-                    self.nb.for_each_neighbour(i, self.state.x[i], self.coll_dist, self.coll_mask,
-                                               ti.static(self._collision_body()), acc)
-                    dv = acc.dv
-            self.acc[i] = dv
-
-    @ti.kernel
-    def _wall_normal_collision(self):
-        e = self.restitution
-        for i in range(self.capacity):
             if self.state.kind[i] == FLUID:
-                acc = ti.Struct(nw=ti.Vector.zero(float, self.dim), vw=ti.Vector.zero(float, self.dim),
-                                ws=0.0, close=0)
-                self.nb.for_each_neighbour(i, self.state.x[i], self.re_nd, M_WALL | M_DUMMY,
-                                           ti.static(self._wall_normal_body()), acc)
-                norm = acc.nw.norm()
-                if acc.close == 1 and norm > 0.0:
-                    n = acc.nw / norm
-                    # the pair pass's velocities: the pre-collision state, also for fluid pairs
-                    approach = (self.state.v[i] - acc.vw / acc.ws).dot(n)
-                    if approach > 0.0:
-                        self.acc[i] -= (1.0 + e) * approach * n
+                acc = ti.Struct(dv=ti.Vector.zero(float, self.dim))
+                self.nb.for_each_neighbour(i, self.state.x[i], self.coll_dist, self.coll_mask,
+                                           ti.static(self._collision_body()), acc)
+                dv = acc.dv
+            self.acc[i] = dv
 
     @ti.kernel
     def _apply_collision(self, dt: float):
@@ -157,21 +115,8 @@ class StepKernels(backend.FieldOwner):
 
             dv_i = -sum_j m_j/(m_i + m_j) (1 + e) max(0, (u_i - u_j) . n_ij) n_ij,  n_ij = (r_j - r_i)/|r_j - r_i|
 
-        with m_j/(m_i + m_j) = 1/2 for fluid neighbours and 1 for walls (fixed, infinite mass).
-
-        With ``wall_collision = "normal"`` walls and dummies are one plane to the particle: if
-        any of them is closer than alpha*l0, and the particle approaches along the wall normal
-        n_w = sum_j w_ij r_ij/|r_ij| / |...| (wall and dummy j within re_nd, r_ij = r_j - r_i,
-        w the MPS weight), relative to their weighted mean velocity u_w = sum w_ij u_j / sum w_ij,
-
-            dv_i = -(1 + e) max(0, (u_i - u_w) . n_w) n_w,
-
-        once, as off a smooth plane: the normal velocity becomes -e times itself and the
-        tangential velocity is untouched (the pair form brakes a particle sliding along the wall
-        lattice, whose pair directions to the wall particles ahead lean against the flow)."""
+        with m_j/(m_i + m_j) = 1/2 for fluid neighbours and 1 for walls (fixed, infinite mass)."""
         self._pair_collision()
-        if self.wall_normal:
-            self._wall_normal_collision()
         self._apply_collision(dt)
 
     @ti.kernel
@@ -207,7 +152,7 @@ class StepKernels(backend.FieldOwner):
                 m = ti.Matrix.zero(float, self.dim, self.dim)
                 if k == FLUID or k == WALL:
                     m = operators.divergence_matrix(self.nb, i, self.re_grad, self.n0_grad, M_SOLVE,
-                                                    self.adjoint_corrected, self.source_guard)
+                                                    self.adjoint_corrected, self.guard)
                 self.minv[i] = m
         for i in range(self.capacity):
             a = ti.Vector.zero(float, self.dim)
@@ -221,8 +166,7 @@ class StepKernels(backend.FieldOwner):
                                                               self.n0_grad, M_SOLVE)
                 else:
                     g = operators.pressure_gradient(self.nb, i, self.state.p, self.re_grad, self.n0_grad,
-                                                    M_SOLVE, self.corrected_force, self.guard,
-                                                    ti.static(self.support), self.surface[i])
+                                                    M_SOLVE, self.corrected_force, self.guard)
                 a = -g / self.rho
             self.acc[i] = a
         for i in range(self.capacity):

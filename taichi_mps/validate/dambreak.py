@@ -78,12 +78,13 @@ def metrics(cols, scene):
     return out
 
 
-def run(out_dir, execute, quick=False, plots=True, reuse=False):
-    """``execute(scene, run_dir) -> summary`` runs the case (see :mod:`taichi_mps.validate`)."""
+def run(out_dir, execute, quick=False, plots=True, reuse=False, sets=()):
+    """``execute(scene, run_dir) -> summary`` runs the case (see :mod:`taichi_mps.validate`);
+    ``sets``: further scene overrides."""
     rep = Report(out_dir, "2D dam break (Koshizuka & Oka 1996): surge front, column height, energy")
     end = 0.5 if quick else 3.0
     over = [f"run.end_time={end}"] + (["particles.l0=0.0146"] if quick else [])
-    scene = load_scene(resolve_scene("dam_break_2d"), over)
+    scene = load_scene(resolve_scene("dam_break_2d"), over + list(sets))
     scene.render.frame_interval = 0.0
     cols, summ = run_scene(scene, os.path.join(out_dir, "run"), execute, reuse=reuse)
     m = metrics(cols, scene)

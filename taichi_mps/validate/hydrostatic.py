@@ -1,22 +1,14 @@
 """Hydrostatic tanks, Iribe & Nakaza §4(2) (their Figs. 6 and 7), in 3D and in 2D.
 
-Cases (same tank, resolution and dt):
+Cases (same tank, resolution and dt), each a ``numerics.method`` preset
+(:mod:`taichi_mps.solver.methods`):
 
-* case 1  -- pnd source (eq. 21 as printed, gamma = 1), standard pressure gradient
-* case 2  -- divergence source with the standard gradient (eq. 22 + eq. 1), standard force
-* case 3  -- divergence source with the corrected gradient (eq. 22 + eq. 17), standard force:
-             the paper's proposal, exactly as the paper defines it
-* case 3c -- case 3 with the corrected gradient in the pressure force as well
-* case 4  -- mixed source (divergence corrected + pnd gamma = 0.05), corrected force (the
-             default before the energy budget showed it creates energy in dam breaks)
-* pnd-std -- pnd source (gamma = 0.2), standard gradients: classical MPS, the energy-safe
-             default of the stop before (noisy: README, Validation)
-* default -- the package default: case 4 with the correction kept to nearly isotropic
-             neighbourhoods (guard 0.99), particle shifting and the dynamic particle collision
-             between fluid particles (walls: Koshizuka's model at 0.8 l0)
-
-Cases 1-4 and pnd-std run with Koshizuka's collision model at the distance (0.5 l0) and the
-guard (1e-3) they were measured with, without particle shifting.
+* ``iribe_nakaza_1`` -- pnd source (eq. 21 as printed, gamma = 1), standard pressure gradient
+* ``iribe_nakaza_2`` -- divergence source with the standard gradient (eq. 22 + eq. 1)
+* ``iribe_nakaza_3`` -- divergence source with the corrected gradient (eq. 22 + eq. 17),
+  standard force: the paper's proposal, exactly as the paper defines it
+* ``classical``      -- Koshizuka & Oka's MPS as MPS-Basic runs it
+* ``default``        -- the package default
 
 Table (over the last half of the run): mean, std, drift and min/max of p/rho g H at the
 bottom-centre wall particle; mean surface error in l0 (highest particle, and the median of
@@ -31,24 +23,7 @@ from ..scene.schema import Probe, load_scene
 from .report import Report
 from .runs import run_scene
 
-# The paper's cases and the earlier defaults as they were measured: Koshizuka's collision at
-# 0.5 l0, the corrected gradient wherever its guard (1e-3) admits it, no particle shifting.
-LEGACY = ["numerics.collision_model=koshizuka", "numerics.collision_ratio=0.5", "numerics.guard=0.001",
-          "numerics.shifting=false", "numerics.surface_cone=false"]
-CASES = {
-    "case 1": ["numerics.source=pnd", "numerics.gamma=1.0", "numerics.pressure_gradient=standard"] + LEGACY,
-    "case 2": ["numerics.source=divergence", "numerics.source_gradient=standard",
-               "numerics.pressure_gradient=standard"] + LEGACY,
-    "case 3": ["numerics.source=divergence", "numerics.source_gradient=corrected",
-               "numerics.pressure_gradient=standard"] + LEGACY,
-    "case 3c": ["numerics.source=divergence", "numerics.source_gradient=corrected",
-                "numerics.pressure_gradient=corrected"] + LEGACY,
-    "case 4": ["numerics.source=mixed", "numerics.gamma=0.05", "numerics.source_gradient=corrected",
-               "numerics.pressure_gradient=corrected"] + LEGACY,
-    "pnd-std": ["numerics.source=pnd", "numerics.gamma=0.2", "numerics.source_gradient=standard",
-                "numerics.pressure_gradient=standard"] + LEGACY,
-    "default": [],
-}
+CASES = ("iribe_nakaza_1", "iribe_nakaza_2", "iribe_nakaza_3", "classical", "default")
 
 
 def setups(quick):
@@ -95,15 +70,16 @@ def statistics(scene, cols, depth):
 def run(out_dir, execute, quick=False, plots=True, only=None, reuse=False):
     """``execute(scene, run_dir) -> summary`` runs one case (see :mod:`taichi_mps.validate`)."""
     rep = Report(out_dir, "Hydrostatic tanks (Iribe & Nakaza §4(2), Figs. 6-7)")
-    rep.text("Cases: " + "; ".join(f"**{k}**: " + ", ".join(v) for k, v in CASES.items()) + ".")
+    rep.text("Cases: the numerics.method presets " + ", ".join(f"`{c}`" for c in CASES)
+             + " (taichi_mps/solver/methods.py).")
     results = {}
     for label, name, over, depth in setups(quick):
         if only and label not in only:
             continue
         rows = []
-        for case, sets in CASES.items():
-            d = os.path.join(out_dir, f"{label}_{case.replace(' ', '')}")
-            scene, cols, summ = run_case(name, over + sets, d, execute, reuse=reuse)
+        for case in CASES:
+            d = os.path.join(out_dir, f"{label}_{case}")
+            scene, cols, summ = run_case(name, over + [f"numerics.method={case}"], d, execute, reuse=reuse)
             st = statistics(scene, cols, depth)
             st["status"] = summ["status"]
             results[(label, case)] = st

@@ -13,7 +13,6 @@ import numpy as np
 
 from ..scene.catalog import resolve_scene
 from ..scene.schema import load_scene
-from .hydrostatic import LEGACY  # the earlier methods' settings, as their cases were measured
 from . import realisations as real
 from .report import Report
 from .sensors import HEADERS as SENSOR_HEADERS
@@ -24,17 +23,8 @@ from .runs import run_scene
 H = 0.3
 G = 9.81
 GAUGES = {"H1": "1_2", "H2": "2_3", "H3": "3_3", "H4": "4_4"}
-CASES = {
-    "default (mixed, corrected, guard 0.99, shifting, dynamic collision, scan cone)": [],
-    "case 1 (pnd, gamma 0.2, standard force: the previous default)": [
-        "numerics.source=pnd", "numerics.gamma=0.2", "numerics.pressure_gradient=standard",
-        "numerics.source_gradient=standard"] + LEGACY,
-    "case 1c (pnd, gamma 0.2, corrected force)": ["numerics.source=pnd", "numerics.gamma=0.2",
-                                                 "numerics.pressure_gradient=corrected"] + LEGACY,
-    "case 4 (mixed, corrected, guard 1e-3, collision 0.5 l0)": [
-        "numerics.source=mixed", "numerics.gamma=0.05", "numerics.source_gradient=corrected",
-        "numerics.pressure_gradient=corrected"] + LEGACY,
-}
+# the methods compared: numerics.method presets (taichi_mps/solver/methods.py)
+CASES = ("default", "classical")
 T_RMS = 5.0
 IMPACT = 0.5
 # A run whose adaptive dt falls below 2% of numerics.dt (10 us at l0 = 10 mm) has blown up
@@ -101,24 +91,23 @@ def metrics(cols, levels, exp_imp):
             "peak": float(p1.max())}
 
 
-def planned_runs(out_dir, quick=False, cases=None, realisations=0):
+def planned_runs(out_dir, quick=False, cases=None, realisations=0, sets=()):
     """(l0, case label, scene, run folder) of every run of the report, in its order (also what
     ``validate --jobs`` runs in parallel before the report reads them back); ``realisations``:
     that many runs of the default per l0 besides, seeds 1.. moved by :mod:`.realisations`
-    (case label "realisation K")."""
+    (case label "realisation K"); ``sets``: further scene overrides of every run."""
     # the tank (1.61 m) admits l0 = 10 mm and its halves only.  T <= 5 (t = 0.87 s) holds the
     # gauge metrics and the impact; 1.2 s shows what follows
     resolutions = [0.01] if quick else [0.01, 0.005]
     end = 0.9 if quick else 1.2
     # (case label, run folder's tag, the case's overrides)
-    todo = [(case, case.split(" (")[0].replace(" ", ""), sets) for case, sets in CASES.items()
-            if cases is None or case.split(" (")[0] in cases]
+    todo = [(case, case, [f"numerics.method={case}"]) for case in CASES if cases is None or case in cases]
     todo += [(f"{real.LABEL} {k}", f"{real.LABEL}{k}", real.overrides(k)) for k in range(1, realisations + 1)]
     out = []
     for l0 in resolutions:
         base = [f"particles.l0={l0}", f"run.end_time={end}", f"health.min_dt_ratio={MIN_DT_RATIO}"]
-        for case, tag, sets in todo:
-            scene = load_scene(resolve_scene("lobovsky_2014"), base + sets)
+        for case, tag, overrides in todo:
+            scene = load_scene(resolve_scene("lobovsky_2014"), base + overrides + list(sets))
             scene.render.frame_interval = 0.0
             out.append((l0, case, scene, os.path.join(out_dir, f"l0_{l0:g}_{tag}")))
     return out
@@ -137,9 +126,9 @@ def realisation_rows(results):
     return rows
 
 
-def run(out_dir, execute, quick=False, plots=True, cases=None, reuse=False, realisations=0):
+def run(out_dir, execute, quick=False, plots=True, cases=None, reuse=False, realisations=0, sets=()):
     """``execute(scene, run_dir) -> summary`` runs one case (see :mod:`taichi_mps.validate`);
-    ``cases``: labels ("default", "case 1", "case 1c", "case 4") to run, default all; ``reuse``:
+    ``cases``: the presets of :data:`CASES` to run, default all; ``reuse``:
     read finished runs with the same configuration instead of rerunning them; ``realisations``:
     as :func:`planned_runs`, tabled by :func:`realisation_rows`."""
     rep = Report(out_dir, "Lobovsky et al. (2014) dam break, H = 0.3 m")
@@ -151,7 +140,9 @@ def run(out_dir, execute, quick=False, plots=True, cases=None, reuse=False, real
     exp_peak = float(press["p_sensor1"][press["T"] < 7].max())
     rows, results, sensor_rows = [], {}, []
     exp_sensors = {n: first_impact(press["T"], press[col], IMPACT, 0.1, 0.5) for n, col in SENSORS.items()}
-    for l0, case, scene, d in planned_runs(out_dir, quick, cases, realisations):
+    if sets:
+        rep.text("Every run with the further settings " + ", ".join(f"`{x}`" for x in sets) + ".")
+    for l0, case, scene, d in planned_runs(out_dir, quick, cases, realisations, sets):
         cols, summ = run_scene(scene, d, execute, reuse=reuse, ignore=REUSE_IGNORE)
         m = metrics(cols, levels, exp_imp)
         m["status"] = summ["status"]

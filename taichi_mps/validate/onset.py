@@ -54,7 +54,6 @@ TERMS = 400
 INTERIOR = 2.1          # l0 from the free faces: the interior particles
 # (dim, H / l0) of the resolution study, coarse to fine; quick: the first of each dim
 STUDY = ((2, 10), (2, 20), (2, 40), (3, 10), (3, 20))
-CLASSICAL = dict(source="pnd", gamma=0.2, source_gradient="standard", pressure_gradient="standard")
 
 
 def potential_flow(xi, y, H, L, rho=RHO, g=G, terms=TERMS):
@@ -86,13 +85,13 @@ def column(dim, l0, H=HEIGHT, aspect=ASPECT):
     return x, kind, lo, hi, L
 
 
-def measure(dim, l0, settings=None, H=HEIGHT, dt=DT, steps=STEPS):
+def measure(dim, l0, method="default", H=HEIGHT, dt=DT, steps=STEPS):
     """Errors of one run against :func:`potential_flow` (see the module docstring): RMS and max
     of the interior pressure, the floor pressure's mean and RMS [rho g H], the interior and
     top-layer acceleration RMS [g], particles and CG iterations."""
     x, kind, lo, hi, L = column(dim, l0, H)
     physics = dict(rho=RHO, gravity=(0.0,) * (dim - 1) + (-G,))
-    sim = Simulation(x, kind, SolverParams(dim=dim, l0=l0, **physics, **(settings or {})), lo, hi)
+    sim = Simulation(x, kind, SolverParams.for_method(method, dim, l0, **physics), lo, hi)
     try:
         for k in range(steps):
             info = sim.step(dt)
@@ -130,10 +129,9 @@ def measure(dim, l0, settings=None, H=HEIGHT, dt=DT, steps=STEPS):
 
 def study(quick=False):
     """[(method label, measure(...))] over STUDY (quick: the coarsest of each dim), for the
-    package default and, as the contrast, classical MPS (pnd source, standard gradients)."""
+    package default and, as the contrast, the ``classical`` preset."""
     cases = [c for c in STUDY if not quick or c[1] == min(n for d, n in STUDY if d == c[0])]
-    return [(label, measure(dim, HEIGHT / n, settings))
-            for label, settings in (("default", None), ("classical MPS", CLASSICAL)) for dim, n in cases]
+    return [(method, measure(dim, HEIGHT / n, method)) for method in ("default", "classical") for dim, n in cases]
 
 
 def orders(results):

@@ -3,8 +3,8 @@ JITTER l0 from its site (``particles.jitter``), one seed each.
 
 An impact time is a chaotic event -- which single-sample pressure spike first crosses a
 threshold as a jet's tip reaches a sensor -- and one run is one draw of it; the spread over a
-few realisations says how far a single run's figure can be trusted (README, "The impact time
-is one realisation").  The displacement is far below anything the flow resolves.
+few realisations says how far a single run's figure can be trusted
+(docs/studies/2026-12-23-default-method.md, "The impact time is one realisation").  The displacement is far below anything the flow resolves.
 """
 import numpy as np
 

@@ -313,27 +313,29 @@ def impact_table(rep, runs, exp):
     return out
 
 
-def planned_runs(out_dir, quick=False, l0_3d=(), realisations=0):
+def planned_runs(out_dir, quick=False, l0_3d=(), realisations=0, sets=()):
     """(kind, l0, scene, run folder) of every run of the report, kind "3d" (the case: the
     shipped scene into ``run``, then each other spacing of ``l0_3d`` into ``run_l0_<l0>``) or
     "2d" (the lattice study) or "impact" (the first-impact study, the scene's own 1 s), in the
     order ``validate --jobs`` starts them: the finest 3D run first (the longest), then the
     shipped one, then the lattice study finest first, then the impact study finest first, then
-    its ``realisations`` (kind "impact realisation", seeds 1.., finest first)."""
+    its ``realisations`` (kind "impact realisation", seeds 1.., finest first); ``sets``: further
+    scene overrides of every run."""
+    sets = list(sets)
     end = 1.0 if quick else T_END
-    shipped = load_scene(resolve_scene("dam_break_3d"), [f"run.end_time={end}"])
+    shipped = load_scene(resolve_scene("dam_break_3d"), [f"run.end_time={end}"] + sets)
     extra = sorted({float(l0) for l0 in l0_3d} - {shipped.particles.l0})
-    out = [("3d", l0, load_scene(resolve_scene("dam_break_3d"), [f"particles.l0={l0!r}", f"run.end_time={end}"]),
+    out = [("3d", l0, load_scene(resolve_scene("dam_break_3d"), [f"particles.l0={l0!r}", f"run.end_time={end}"] + sets),
             os.path.join(out_dir, f"run_l0_{l0:g}")) for l0 in extra]
     out.append(("3d", shipped.particles.l0, shipped, os.path.join(out_dir, "run")))
     for l0 in STUDY_L0_QUICK if quick else STUDY_L0:
-        out.append(("2d", l0, load_scene(resolve_scene(STUDY_2D), [f"particles.l0={l0}", f"run.end_time={end}"]),
+        out.append(("2d", l0, load_scene(resolve_scene(STUDY_2D), [f"particles.l0={l0}", f"run.end_time={end}"] + sets),
                     os.path.join(out_dir, f"lattice_2d_l0_{l0:g}")))
     impact_l0 = IMPACT_L0_QUICK if quick else IMPACT_L0
 
-    def impact(l0, *sets):
+    def impact(l0, *more):
         return load_scene(resolve_scene(IMPACT_2D), [f"particles.l0={l0}", f"run.output_interval={IMPACT_OUTPUT}",
-                                                     *sets])
+                                                     *more, *sets])
 
     for l0 in impact_l0:
         out.append(("impact", l0, impact(l0), os.path.join(out_dir, f"impact_2d_l0_{l0:g}")))
@@ -375,14 +377,14 @@ def lattice_delays(runs, exp):
     return out
 
 
-def run(out_dir, execute, quick=False, plots=True, reuse=False, l0_3d=(), realisations=0):
+def run(out_dir, execute, quick=False, plots=True, reuse=False, l0_3d=(), realisations=0, sets=()):
     """``execute(scene, run_dir) -> summary`` runs the case (see :mod:`taichi_mps.validate`);
     ``l0_3d``: other lattice spacings [m] at which to run the 3D case too; ``realisations``: of
     each first-impact run (module docstring)."""
     rep = Report(out_dir, "SPHERIC test 2 (Kleefsman et al. 2005), 3D dam break with obstacle")
     ref = reference_file()
     exp = read_csv(ref)
-    planned = planned_runs(out_dir, quick, l0_3d, realisations)
+    planned = planned_runs(out_dir, quick, l0_3d, realisations, sets)
     cases = [(l0, sc, d) for kind, l0, sc, d in planned if kind == "3d"]
     shipped_l0, scene, run_dir = cases[-1]
     rep.text(f"Reference data: `{ref}`. Shipped scene `dam_break_3d` (l0 = {shipped_l0:g} m), the package default method.")
