@@ -237,3 +237,42 @@ def test_container_mesh_holds_the_fluid_like_a_closed_tank(f64, tmp_path):
 
     fa, fb = faces(xa, ka), faces(xb, kb)
     assert fa == fb and set(fa.values()) == {WALL, DUMMY}
+
+
+def test_a_run_builds_its_scene_once(tmp_path, f64, monkeypatch):
+    """From the run loop's start to its first output, the scene is built once: one build, the
+    mesh file read once, the lattice origin found once; the energy budget, probes and loads
+    take the built scene's particles and solids (the budget's releasable energy counts the
+    mesh obstacle the water settles round)."""
+    from taichi_mps.app.runner import Runner
+    from taichi_mps.scene import build as sb
+    from taichi_mps.scene import mesh
+
+    calls = {"build": 0, "shape_of": 0, "lattice_origin": 0}
+
+    def counting(module, name):
+        real = getattr(module, name)
+
+        def wrapper(*a, **kw):
+            calls[name] += 1
+            return real(*a, **kw)
+        monkeypatch.setattr(module, name, wrapper)
+
+    counting(sb, "build")
+    counting(sb, "lattice_origin")
+    counting(mesh, "shape_of")
+    import taichi_mps.app.runner as runner_mod
+    monkeypatch.setattr(runner_mod, "build", sb.build)
+    sc = _scene(2, [{"type": "mesh", "vertices": [[0.12, 0.0], [0.18, 0.0], [0.15, 0.08]], "name": "bump"}],
+                fluid=[{"lo": [0.0, 0.0], "hi": [0.1, 0.2]}], path=str(tmp_path / "s.toml"))
+    sc.run.end_time = 0.002
+    sc.render.frame_interval = 0.0
+    r = Runner(sc, str(tmp_path / "out"), quiet=True)
+    summ = r.execute()
+    assert summ["status"] in ("completed", "completed_with_warnings"), summ["reason"]
+    assert calls == {"build": 1, "shape_of": 1, "lattice_origin": 1}, calls
+    from taichi_mps.scene.energy import EnergyBudget
+
+    b = r.built
+    again = EnergyBudget(sc, b.x, b.kind, b.v)      # the obstacles read from the scene again
+    assert math.isfinite(r.outputs.budget.released) and r.outputs.budget.released == again.released

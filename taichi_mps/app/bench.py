@@ -55,11 +55,10 @@ class Case:
 
     def make(self):
         """(x, kind, params, lo, hi) of the case's scene."""
-        from ..scene.build import build_particles, solver_params
+        from ..scene.build import build
 
-        scene = self.scene()
-        x, kind, _v = build_particles(scene)
-        return x, kind, solver_params(scene), scene.domain.lo, scene.domain.hi
+        b = build(self.scene())
+        return b.x, b.kind, b.params, b.scene.domain.lo, b.scene.domain.hi
 
 
 # (case, l0): the rounded SPHERIC geometry needs l0 dividing 0.05 m: 28k and 125k particles on

@@ -46,24 +46,25 @@ class Schedule:
 class Outputs:
     """probes.csv, ParaView snapshots, frames and checkpoints of one run in ``rundir``."""
 
-    def __init__(self, scene, rundir, sim, x0, kind0, renderer=None, frame_every=None, checkpoint_every=None,
-                 v0=None, on_row=None, owner=None):
-        """``on_row(diagnostics)``, if given, sees the energy budget and quality figures of
+    def __init__(self, built, rundir, sim, renderer=None, frame_every=None, checkpoint_every=None, on_row=None):
+        """``built``: the :class:`~taichi_mps.scene.build.BuiltScene` the simulation was made
+        from.  ``on_row(diagnostics)``, if given, sees the energy budget and quality figures of
         every probes.csv row (the health policy's output checks)."""
+        scene = built.scene
         self.scene = scene
         self.dir = rundir
         self.sim = sim
         self.renderer = renderer
         self.frame_every = scene.render.frame_interval if frame_every is None else frame_every
         self.checkpoint_every = scene.run.checkpoint_interval if checkpoint_every is None else checkpoint_every
-        self.probes = make_probes(scene, x0, kind0)
-        self.budget = EnergyBudget(scene, x0, kind0, v0)
+        self.probes = make_probes(scene, built.x, built.kind)
+        self.budget = EnergyBudget(scene, built.x, built.kind, built.v, built.obstacles)
         self.on_row = on_row
         self.energy = {"E0": self.budget.e0, "released": self.budget.released,
                        "speed_scale": self.budget.speed_scale, "max_growth": None, "t_max_growth": None,
                        "max_change": None, "max_speed_ratio": None, "t_max_speed_ratio": None}
         self.table = probes_csv.ProbeTable(rundir.join("probes.csv"), [p.name for p in self.probes])
-        self.loads = SolidLoads(scene, owner if owner is not None else np.full(len(x0), -1))
+        self.loads = SolidLoads(scene, built.owner)
         self.forces = (forces_csv.ForceTable(rundir.join("forces.csv"), self.loads.columns())
                        if self.loads else None)
         self.force_stats = {}

@@ -15,8 +15,7 @@ import time as _time
 from .. import backend, options
 from ..errors import RunError
 from ..io.atomic import write_json
-from ..scene.build import (build_particles_owned, count_particles, estimate_bytes, grid_cells, solid_regions,
-                           solver_params)
+from ..scene.build import build, estimate_bytes, grid_cells
 from ..scene.schema import Scene, scene_to_dict
 from ..solver.health import HealthPolicy, likely_fix
 from ..solver.simulation import Simulation
@@ -107,11 +106,10 @@ class Runner:
         self.dir.check(overwrite, resume is not None)
         self.warnings = []
         resume_file, data = find_resume(resume, self._warn) if resume else (None, None)
-        self.params = solver_params(scene)
-        check_memory(scene, count_particles(scene), self.params)
-        x, kind, v, owner = build_particles_owned(scene, warn=self._warn)
-        self.sim = Simulation(x, kind, self.params, scene.domain.lo, scene.domain.hi, v=v,
-                              solids=solid_regions(scene))
+        self.built = build(scene, warn=self._warn, check=check_memory)
+        self.params = self.built.params
+        x, kind, v = self.built.x, self.built.kind, self.built.v
+        self.sim = Simulation(x, kind, self.params, scene.domain.lo, scene.domain.hi, v=v, solids=self.built.regions)
         self.fingerprint = fingerprint(scene, len(x))
         if renderer is None and renderer_factory is not None:
             renderer = renderer_factory(self.sim.state.capacity)
@@ -128,9 +126,8 @@ class Runner:
         self.signal = None
         self.dir.prepare(overwrite, resume_file is not None)
         try:
-            self.outputs = Outputs(scene, self.dir, self.sim, x, kind, renderer=renderer, v0=v, owner=owner,
-                                   frame_every=frame_every, checkpoint_every=checkpoint_every,
-                                   on_row=self._on_row)
+            self.outputs = Outputs(self.built, self.dir, self.sim, renderer=renderer, frame_every=frame_every,
+                                   checkpoint_every=checkpoint_every, on_row=self._on_row)
             self.policy = HealthPolicy(scene.health, adaptive=self.params.courant > 0,
                                        n_fluid0=int((kind == FLUID).sum()), dt=self.params.dt,
                                        speed_scale=self.outputs.budget.speed_scale)

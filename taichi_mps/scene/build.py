@@ -1,10 +1,17 @@
-"""From a validated :class:`~taichi_mps.scene.schema.Scene` to particles and solver parameters.
+"""From a validated :class:`~taichi_mps.scene.schema.Scene` to the built scene: particles,
+solver parameters, the lattice and the solids' regions and shapes (Warp's
+``ModelBuilder.finalize() -> Model``).
 
-Geometry errors (a fluid block overlapping a wall or another block, particles outside the
-domain) are caught here, before anything runs, as :class:`~taichi_mps.errors.SceneError`.
+:func:`build` is the one entry: the run loop, the validation harnesses and the benchmark build
+a scene once and hand the :class:`BuiltScene` to the simulation, probes, energy budget and
+loads; nothing downstream re-reads geometry or recomputes the lattice.  Geometry errors (a
+fluid block overlapping a wall or another block, particles outside the domain) are caught
+here, before anything runs, as :class:`~taichi_mps.errors.SceneError`.
 """
 import math
 import os
+from dataclasses import dataclass
+from typing import Callable, Optional
 
 import numpy as np
 
@@ -13,6 +20,58 @@ from ..errors import SceneError, SettingError
 from .schema import Scene
 from ..solver.params import SolverParams
 from ..state import DUMMY, FLUID, WALL
+
+
+@dataclass
+class BuiltScene:
+    """A scene built once: what everything downstream of ``scene/`` receives."""
+
+    scene: Scene
+    params: SolverParams
+    x: np.ndarray          # (N, dim) positions
+    kind: np.ndarray       # (N,) FLUID, WALL, DUMMY
+    v: np.ndarray          # (N, dim) initial velocities
+    owner: np.ndarray      # (N,) index of the [[wall]] entry of each particle, -1 for fluid
+    origin: np.ndarray     # the lattice origin (mesh sites sit at origin + (k + 1/2) l0)
+    regions: list          # leak-detection regions of the walls (:func:`solid_regions`)
+    obstacles: list        # (lo, hi, inside(points)) of every box and mesh solid, in order
+
+    @property
+    def n(self) -> int:
+        return len(self.x)
+
+
+def build(scene: Scene, warn: Optional[Callable[[str], None]] = None,
+          check: Optional[Callable[[Scene, int, SolverParams], None]] = None) -> BuiltScene:
+    """The built scene.  ``check(scene, particles, params)`` runs before any particle is made
+    (the run loop's memory check, on the count of the boxes); ``warn(message)`` hears of
+    geometry that is built but questionable."""
+    params = solver_params(scene)
+    if check is not None:
+        check(scene, count_particles(scene), params)
+    origin = lattice_origin(scene)
+    x, kind, v, owner, shapes = _particles(scene, origin, warn)
+    return BuiltScene(scene, params, x, kind, v, owner, origin, solid_regions(scene), obstacles(scene, shapes))
+
+
+def obstacles(scene: Scene, shapes=None):
+    """(lo, hi, inside(points) -> mask) of every box and mesh solid of the scene, in order;
+    ``shapes``: the mesh solids' shapes by wall index, as built (read from their files if not
+    given)."""
+    from .mesh import shape_of
+
+    out = []
+    for i, w in enumerate(scene.wall):
+        if w.type == "box":
+            a, b = np.asarray(w.lo, float), np.asarray(w.hi, float)
+            out.append((a, b, lambda p, a=a, b=b: np.all((p > a) & (p < b), axis=1)))
+        elif w.type == "mesh":
+            shape = (shapes or {}).get(i)
+            if shape is None:
+                path = scene.source_path or scene.name
+                shape = shape_of(w, scene.particles.dim, os.path.dirname(os.path.abspath(path)), f"{path}: wall[{i}]")
+            out.append((shape.lo, shape.hi, lambda p, s=shape: s.inside(p, scene.particles.l0)))
+    return out
 
 
 def solver_params(scene: Scene) -> SolverParams:
@@ -143,7 +202,7 @@ def lattice_origin(scene: Scene):
     return np.array(f.lo, np.float64) if f.type == "box" else np.zeros(scene.particles.dim)
 
 
-def _mesh_solid(scene, i, w, l0, dummy_layers, warn):
+def _mesh_solid(scene, i, w, l0, dummy_layers, warn, origin):
     """(x, kind, shape) of a mesh wall: the inside sites closer to the surface than
     wall_layers + dummy_layers spacings; WALL within wall_layers l0 of it, DUMMY behind."""
     from .mesh import shape_of
@@ -153,7 +212,7 @@ def _mesh_solid(scene, i, w, l0, dummy_layers, warn):
     where = f"{path}: wall[{i}]"
     shape = shape_of(w, scene.particles.dim, os.path.dirname(os.path.abspath(path)), where)
     reach = (w.wall_layers + dummy_layers) * l0
-    x, dist = sample(shape, lattice_origin(scene), l0, reach, skin_only=True)
+    x, dist = sample(shape, origin, l0, reach, skin_only=True)
     if not len(x):
         raise SceneError(f"{where}: the solid holds no lattice site at l0 = {l0} (it is thinner than one "
                          f"spacing); use a smaller l0 or a thicker solid")
@@ -167,7 +226,7 @@ def _mesh_solid(scene, i, w, l0, dummy_layers, warn):
     return x, kind, shape
 
 
-def _fluid_particles(scene, i, f, l0):
+def _fluid_particles(scene, i, f, l0, origin):
     if f.type == "box":
         return builder.fluid_box(f.lo, f.hi, l0)
     from .mesh import shape_of
@@ -175,7 +234,7 @@ def _fluid_particles(scene, i, f, l0):
 
     path = scene.source_path or scene.name
     shape = shape_of(f, scene.particles.dim, os.path.dirname(os.path.abspath(path)), f"{path}: fluid[{i}]")
-    x, _ = sample(shape, lattice_origin(scene), l0, l0)
+    x, _ = sample(shape, origin, l0, l0)
     return x, np.full(len(x), FLUID, np.int32)
 
 
@@ -207,35 +266,39 @@ def build_particles_owned(scene: Scene, warn=None):
     """(x, kind, v, owner): :func:`build_particles` and, per particle, the index of the
     ``[[wall]]`` entry it belongs to (-1 for fluid).  ``warn(message)`` hears of geometry
     that is built but questionable (a solid thinner than its wall layers)."""
+    return _particles(scene, lattice_origin(scene), warn)[:4]
+
+
+def _particles(scene: Scene, origin, warn):
+    """(x, kind, v, owner, {wall index: shape} of the mesh solids)."""
     check_geometry(scene)
     check_probes(scene)
     l0 = scene.particles.l0
     d = scene.particles.dim
     dummy_default = builder.default_dummy_layers(scene.numerics.re_nd)
     path = scene.source_path or scene.name
-    walls, shapes = [], []
+    walls, shapes = [], {}
     for i, w in enumerate(scene.wall):
         dummy = w.dummy_layers or dummy_default
         if w.type == "tank":
             x, k = builder.tank(w.lo, w.hi, l0, w.wall_layers, dummy, w.open_top)
         elif w.type == "box":
-            x, k = builder.solid_box(w.lo, w.hi, l0, w.wall_layers, dummy, lattice_origin(scene))
+            x, k = builder.solid_box(w.lo, w.hi, l0, w.wall_layers, dummy, origin)
         else:
-            x, k, shape = _mesh_solid(scene, i, w, l0, dummy, warn)
-            shapes.append(shape)
+            x, k, shapes[i] = _mesh_solid(scene, i, w, l0, dummy, warn, origin)
         walls.append((x, k))
     _check_wall_overlap(path, walls, l0)
     solid_x = np.concatenate([x for x, _ in walls]) if walls else np.zeros((0, d))
     obstacles = [(np.array(w.lo), np.array(w.hi)) for w in scene.wall if w.type == "box"]
     fluids, vels = [], []
     for i, f in enumerate(scene.fluid):
-        x, k = _fluid_particles(scene, i, f, l0)
+        x, k = _fluid_particles(scene, i, f, l0, origin)
         if len(x) and (obstacles or shapes):
             tol = 1e-9 * l0
             carved = np.zeros(len(x), bool)
             for blo, bhi in obstacles:
                 carved |= np.all((x > blo - tol) & (x < bhi + tol), axis=1)
-            for shape in shapes:
+            for shape in shapes.values():
                 carved |= shape.inside(x, l0)
             # a fluid site off the solids' lattice may sit next to a wall particle
             carved |= _near_solid(x, solid_x, 0.5 * l0)
@@ -264,7 +327,7 @@ def build_particles_owned(scene: Scene, warn=None):
                             for j, (px, _) in enumerate(parts)])
     if not (kind == FLUID).any():
         raise SceneError(f"{path}: the fluid blocks hold no particle at l0 = {l0}")
-    return x, kind, v, owner
+    return x, kind, v, owner, shapes
 
 
 def _jittered(fluids, amplitude, seed):

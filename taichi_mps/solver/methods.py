@@ -28,8 +28,8 @@ METHODS = {
         "Koshizuka & Oka (1996) MPS as MPS-Basic runs it (input/dambreak/settings.yml): pnd source "
         "gamma 0.2, standard gradients, Koshizuka's collision at 0.5 l0, re 3.1 / 2.1 / 3.1 l0",
         dict(source="pnd", gamma=0.2, pressure_gradient="standard", re_nd=3.1, re_grad=2.1, re_lap=3.1,
-             beta=0.97, compressibility=0.45e-9, collision=True, collision_model="koshizuka", collision_ratio=0.5, restitution=0.2,
-             shifting=False, surface_cone=False)),
+             beta=0.97, compressibility=0.45e-9, collision=True, collision_model="koshizuka",
+             collision_ratio=0.5, restitution=0.2, shifting=False, surface_cone=False)),
     "iribe_nakaza_1": Method(
         "Iribe & Nakaza case 1: pnd source (eq. 21 as printed, gamma 1), standard force (eq. 1)",
         dict(source="pnd", gamma=1.0, pressure_gradient="standard", **_SEED)),

@@ -22,7 +22,7 @@ import os
 import numpy as np
 
 from ..io import forces_csv
-from ..scene.build import build_particles_owned, solid_regions, solver_params
+from ..scene.build import build
 from ..scene.loads import SolidLoads
 from ..scene.schema import scene_from_dict
 from ..solver.simulation import Simulation
@@ -98,9 +98,10 @@ def _sphere(folder, centre=(0.1, 0.1, 0.1), radius=0.06):
 def prescribed_loads(scene, depth):
     """Loads of the named solids with p = rho g (depth - z) on every fluid and wall particle
     below the surface (0 above), no step taken."""
-    x, kind, v, owner = build_particles_owned(scene)
-    sim = Simulation(x, kind, solver_params(scene), scene.domain.lo, scene.domain.hi, v=v,
-                     solids=solid_regions(scene))
+    built = build(scene)
+    x = built.x
+    sim = Simulation(x, built.kind, built.params, scene.domain.lo, scene.domain.hi, v=built.v,
+                     solids=built.regions)
     try:
         st = sim.state_dict()
         z = st["x"][:, -1]
@@ -108,7 +109,7 @@ def prescribed_loads(scene, depth):
         p[len(x):] = 0.0
         st["p"] = p
         sim.load_state_dict(st)
-        loads = SolidLoads(scene, owner).measure(st["x"], sim.wall_forces())
+        loads = SolidLoads(scene, built.owner).measure(st["x"], sim.wall_forces())
     finally:
         sim.release()
     out = {ld.name: _components(scene.particles.dim, ld) for ld in loads}
