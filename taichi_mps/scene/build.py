@@ -17,6 +17,7 @@ import numpy as np
 
 from . import geometry as builder
 from ..errors import SceneError, SettingError
+from .energy import obstacles
 from .schema import Scene
 from ..solver.params import SolverParams
 from ..state import DUMMY, FLUID, WALL
@@ -52,26 +53,6 @@ def build(scene: Scene, warn: Optional[Callable[[str], None]] = None,
     origin = lattice_origin(scene)
     x, kind, v, owner, shapes = _particles(scene, origin, warn)
     return BuiltScene(scene, params, x, kind, v, owner, origin, solid_regions(scene), obstacles(scene, shapes))
-
-
-def obstacles(scene: Scene, shapes=None):
-    """(lo, hi, inside(points) -> mask) of every box and mesh solid of the scene, in order;
-    ``shapes``: the mesh solids' shapes by wall index, as built (read from their files if not
-    given)."""
-    from .mesh import shape_of
-
-    out = []
-    for i, w in enumerate(scene.wall):
-        if w.type == "box":
-            a, b = np.asarray(w.lo, float), np.asarray(w.hi, float)
-            out.append((a, b, lambda p, a=a, b=b: np.all((p > a) & (p < b), axis=1)))
-        elif w.type == "mesh":
-            shape = (shapes or {}).get(i)
-            if shape is None:
-                path = scene.source_path or scene.name
-                shape = shape_of(w, scene.particles.dim, os.path.dirname(os.path.abspath(path)), f"{path}: wall[{i}]")
-            out.append((shape.lo, shape.hi, lambda p, s=shape: s.inside(p, scene.particles.l0)))
-    return out
 
 
 def solver_params(scene: Scene) -> SolverParams:

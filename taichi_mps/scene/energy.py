@@ -29,6 +29,7 @@ Particle quality:
   third of a full neighbourhood; a particle on a flat surface has about 0.6 n0).
 """
 import math
+import os
 
 import numpy as np
 
@@ -46,9 +47,9 @@ def kinetic_energy(rho, l0, dim, v) -> float:
 
 
 class EnergyBudget:
-    def __init__(self, scene, x0, kind0, v0=None, obstacles=None):
-        """``obstacles``: the scene's solids as :func:`~taichi_mps.scene.build.obstacles` gives
-        them (a built scene's; made from the scene when not given)."""
+    def __init__(self, scene, x0, kind0, v0=None, solids=None):
+        """``solids``: the scene's obstacles as :func:`obstacles` gives them (a built scene's;
+        read from the scene when not given)."""
         d = scene.particles.dim
         self.dim = d
         self.l0 = scene.particles.l0
@@ -65,11 +66,7 @@ class EnergyBudget:
         self.e0 = self._kinetic(v) + self._potential(xf)
         height = float(xf[:, -1].max() - xf[:, -1].min() + self.l0) if len(xf) else 0.0
         self.speed_scale = math.sqrt(2.0 * self.gnorm * height) if self.gnorm > 0 and height > 0 else float("nan")
-        if obstacles is None:
-            from .build import obstacles as of_scene
-
-            obstacles = of_scene(scene)
-        self.released = self._released(scene, xf, obstacles)
+        self.released = self._released(scene, xf, obstacles(scene) if solids is None else solids)
 
     def _kinetic(self, v):
         return kinetic_energy(self.rho, self.l0, self.dim, v)
@@ -127,6 +124,26 @@ class EnergyBudget:
             "spray_fraction": float((n < SPRAY_RATIO * self.n0).sum()) / count if known else float("nan"),
             "close_fraction": close_fraction(snap["x"], fluid, CLOSE_RATIO * self.l0),
         }
+
+
+def obstacles(scene, shapes=None):
+    """(lo, hi, inside(points) -> mask) of every box and mesh solid of the scene, in order;
+    ``shapes``: the mesh solids' shapes by wall index, as built (read from their files if not
+    given)."""
+    from .mesh import shape_of
+
+    out = []
+    for i, w in enumerate(scene.wall):
+        if w.type == "box":
+            a, b = np.asarray(w.lo, float), np.asarray(w.hi, float)
+            out.append((a, b, lambda p, a=a, b=b: np.all((p > a) & (p < b), axis=1)))
+        elif w.type == "mesh":
+            shape = (shapes or {}).get(i)
+            if shape is None:
+                path = scene.source_path or scene.name
+                shape = shape_of(w, scene.particles.dim, os.path.dirname(os.path.abspath(path)), f"{path}: wall[{i}]")
+            out.append((shape.lo, shape.hi, lambda p, s=shape: s.inside(p, scene.particles.l0)))
+    return out
 
 
 def close_fraction(x, fluid, dist):
