@@ -413,3 +413,25 @@ def test_full_forces_report(tmp_path, f64):
     for key, r in res.items():
         assert r["status"] in ("completed", "completed_with_warnings"), (key, r["status"])
         assert r["prescribed"] == pytest.approx(r["reference"], rel=0.01) or "sphere" in key[0], key
+
+
+def test_validate_writes_the_one_results_table(tmp_path, f64):
+    """validate CASE writes <out>/README.md: one line per headline figure of the case, linked to
+    its report, with the target and whether it is met; a later case keeps the earlier's rows,
+    and running a case again replaces its own."""
+    from taichi_mps.app import validate_cmd
+    from taichi_mps.validate import summary
+
+    out = tmp_path / "v"
+    assert validate_cmd.main(["gradient", "--quick", "--out", str(out)]) == 0
+    text = (out / "README.md").read_text()
+    row = next(line for line in text.splitlines() if line.startswith("| [`gradient` --quick](gradient/report.md)"))
+    assert "<= 1e-10" in row and row.endswith("| met |"), row
+    assert (out / "gradient" / "report.md").is_file()
+    fake = summary.rows("onset", [("ref", "metric", "0.1", "<= 1", True)], quick=False)
+    summary.write(str(out), {"onset": fake}, validate_cmd.CASES[:-1])
+    text = (out / "README.md").read_text()
+    assert text.count("| [`gradient`") == 1 and fake[0] in text
+    assert text.index("gradient") < text.index("[`onset`")     # in the cases' order
+    summary.write(str(out), {"onset": []}, validate_cmd.CASES[:-1])
+    assert "[`onset`" not in (out / "README.md").read_text()

@@ -1,8 +1,10 @@
 """``python -m taichi_mps validate [gradient|onset|hydrostatic|lobovsky|dambreak|spheric2|forces|all] [--quick]``.
 
 The front end of :mod:`taichi_mps.validate` (which runs no argument parsing itself).
-Writes ``renders/validation/<case>/report.md`` (tables, plots, CSVs) and prints the
-headline tables.  See each module for what it reproduces.
+Writes ``renders/validation/<case>/report.md`` (tables, plots, CSVs), prints the headline
+tables, and writes ``renders/validation/README.md``: the one table of results, a line per
+headline figure of each case (:mod:`taichi_mps.validate.summary`).  See each module for what
+it reproduces.
 """
 import os
 import sys
@@ -109,21 +111,24 @@ def main(argv):
     if a.l0_3d and a.case not in ("spheric2", "all"):
         p.error(f"--l0-3d applies to spheric2 (and all), not to {a.case}")
     backend.init(arch=a.arch, precision=a.precision)
+    from ..validate import summary
+
     todo = CASES[:-1] if a.case == "all" else (a.case,)
+    table = {}
     for case in todo:
         out = os.path.join(a.out, case)
         if case == "gradient":
             from ..validate import gradient as m
 
-            rep, _ = m.run(out, quick=a.quick)
+            rep, res = m.run(out, quick=a.quick)
         elif case == "onset":
             from ..validate import onset as m
 
-            rep, _ = m.run(out, quick=a.quick)
+            rep, res = m.run(out, quick=a.quick)
         elif case == "hydrostatic":
             from ..validate import hydrostatic as m
 
-            rep, _ = m.run(out, run_quiet, quick=a.quick, only=a.only, reuse=a.reuse)
+            rep, res = m.run(out, run_quiet, quick=a.quick, only=a.only, reuse=a.reuse)
         elif case == "lobovsky":
             from ..validate import lobovsky as m
 
@@ -131,12 +136,12 @@ def main(argv):
                 prefetch([(sc, d) for _, _, sc, d in m.planned_runs(out, quick=a.quick, realisations=a.realisations,
                                                                     sets=sets)],
                          a.jobs, a.arch, a.precision, a.reuse, m.REUSE_IGNORE)
-            rep, _ = m.run(out, run_quiet, quick=a.quick, reuse=a.reuse or a.jobs > 1, realisations=a.realisations,
+            rep, res = m.run(out, run_quiet, quick=a.quick, reuse=a.reuse or a.jobs > 1, realisations=a.realisations,
                            sets=sets)
         elif case == "dambreak":
             from ..validate import dambreak as m
 
-            rep, _ = m.run(out, run_quiet, quick=a.quick, reuse=a.reuse, sets=sets)
+            rep, res = m.run(out, run_quiet, quick=a.quick, reuse=a.reuse, sets=sets)
         elif case == "spheric2":
             from ..validate import spheric2 as m
 
@@ -144,14 +149,17 @@ def main(argv):
                 prefetch([(sc, d) for _, _, sc, d in m.planned_runs(out, quick=a.quick, l0_3d=a.l0_3d,
                                                                     realisations=a.realisations, sets=sets)],
                          a.jobs, a.arch, a.precision, a.reuse, m.REUSE_IGNORE)
-            rep, _ = m.run(out, run_quiet, quick=a.quick, reuse=a.reuse or a.jobs > 1, l0_3d=a.l0_3d,
+            rep, res = m.run(out, run_quiet, quick=a.quick, reuse=a.reuse or a.jobs > 1, l0_3d=a.l0_3d,
                            realisations=a.realisations, sets=sets)
         else:
             from ..validate import forces as m
 
-            rep, _ = m.run(out, run_quiet, quick=a.quick, numerics=_as_numerics(sets))
+            rep, res = m.run(out, run_quiet, quick=a.quick, numerics=_as_numerics(sets))
         print(rep.markdown())
         print(f"[{case}] report: {os.path.join(out, 'report.md')}", file=sys.stderr)
+        table[case] = summary.rows(case, m.headline(res), a.quick) if not sets else []
+    if not sets:  # the table is the default method's
+        print(f"[validate] results table: {summary.write(a.out, table, CASES[:-1])}", file=sys.stderr)
     return 0
 
 

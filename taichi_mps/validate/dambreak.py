@@ -139,3 +139,13 @@ def _plots(rep, cols, m):
     fig.tight_layout()
     rep.figure(fig, "dambreak.png", "Surge front against the experiments, column height, energy")
     plt.close(fig)
+
+
+def headline(m):
+    """The summary table's rows (:mod:`.summary`): the surge front against each reference, and
+    the energy budget."""
+    out = [(label, "surge front RMS error (Z), leading particle", f"{per['front'][0]:.3f}", "", None)
+           for label, per in m["front"].items()]
+    out.append(("a gravity-driven flow loses energy", "largest E - E0, of the releasable energy",
+                f"{100 * m['energy_growth_max']:+.2f}%", "<= +1%", m["energy_growth_max"] <= 0.01))
+    return out

@@ -169,3 +169,13 @@ def run(out_dir, execute, quick=False, plots=True, numerics=None):
                "simulated", "error", "status"], rows)
     rep.write()
     return rep, results
+
+
+def headline(results):
+    """The summary table's rows (:mod:`.summary`): every simulated load against hydrostatics."""
+    out = []
+    for (label, solid, comp), r in results.items():
+        err = r["simulated"] / r["reference"] - 1
+        out.append((f"hydrostatics, {label}", f"{solid} {comp}, simulated from rest", f"{100 * err:+.2f}%",
+                    "within 2%", abs(err) <= 0.02 and r["status"] == "completed"))
+    return out

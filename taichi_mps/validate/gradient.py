@@ -166,3 +166,10 @@ def _plots(rep, l0):
         fig.suptitle(f"d/dy of {fname} on 61 x 61 particles")
         rep.figure(fig, f"gradient_{tag}.png", f"Error maps, {fname}")
         plt.close(fig)
+
+
+def headline(checks):
+    """The summary table's rows (:mod:`.summary`): the corrected gradient on linear fields."""
+    lin = checks[0]
+    return [("exact d/dy of P = rho g y", "corrected gradient, max relative error, every particle, 2D + 3D, "
+             "regular and random", lin[1], "<= 1e-10", lin[3] == "met")]

@@ -114,3 +114,17 @@ def _plot(rep, label, depth, res):
     fig.tight_layout()
     rep.figure(fig, f"hydrostatic_{label}.png", f"{label}: bottom pressure and surface height")
     plt.close(fig)
+
+
+def headline(results):
+    """The summary table's rows (:mod:`.summary`): the default's bottom pressure, mean and std
+    over the run's second half, per tank."""
+    out = []
+    for (label, case), st in results.items():
+        if case != "default":
+            continue
+        std_max = 0.02 if label == "2D" else 0.01
+        out.append((f"rho g H, {label} tank", "bottom pressure mean / std [rho g H]",
+                    f"{st['mean']:.4f} / {st['std']:.4f}", f"1 +- 0.01 / <= {std_max:g}",
+                    abs(st["mean"] - 1) <= 0.01 and st["std"] <= std_max and st["status"] == "completed"))
+    return out

@@ -205,3 +205,23 @@ def _plot(rep, results, levels, press):
     fig.tight_layout()
     rep.figure(fig, "lobovsky.png", "Water levels and sensor-1 pressure")
     plt.close(fig)
+
+
+def headline(results):
+    """The summary table's rows (:mod:`.summary`): the default's gauges and sensor-1 impact per
+    lattice, and the impact over realisations where they were run."""
+    out = []
+    for (l0, case), m in sorted(results.items(), key=lambda kv: -kv[0][0]):
+        if case != "default":
+            continue
+        worst = max(m["rms"][g] for g in GAUGES)
+        out.append(("Lobovsky et al. (2014) gauges H1-H4", f"l0 = {l0 * 1000:g} mm: largest level RMS (h/H)",
+                    f"{worst:.3f}", "<= 0.03", worst <= 0.03 and m["status"] == "completed"))
+        out.append(("Lobovsky et al. (2014) sensor 1", f"l0 = {l0 * 1000:g} mm: first-impact time error",
+                    f"{100 * m['impact_error']:+.1f}%", "within 3%", abs(m["impact_error"]) <= 0.03))
+    for l0, group in real.by_l0([(l0, m) for (l0, case), m in results.items() if real.is_realisation(case)]):
+        errs = [m["impact_error"] for _, m in group]
+        mean = sum(errs) / len(errs)
+        out.append(("Lobovsky et al. (2014) sensor 1", f"l0 = {l0 * 1000:g} mm: impact error, mean of "
+                    f"{len(errs)} realisations", f"{100 * mean:+.1f}%", "within 3%", abs(mean) <= 0.03))
+    return out

@@ -202,3 +202,20 @@ def _plot(rep, results):
         ax.legend(fontsize=7)
     rep.figure(fig, "onset_floor.png", "Floor pressure under the released column")
     plt.close(fig)
+
+
+def headline(results):
+    """The summary table's rows (:mod:`.summary`): the default's interior pressure and
+    acceleration at the finest lattice of each dimension."""
+    out = []
+    for dim in (2, 3):
+        runs = [m for label, m in results if label == "default" and m["dim"] == dim]
+        if not runs:
+            continue
+        m = min(runs, key=lambda r: r["l0"])
+        n = round(HEIGHT / m["l0"])
+        out.append(("t = 0+ potential flow (Penney & Thornhill 1952)",
+                    f"{dim}D H/l0 = {n}: interior p RMS [rho g H] / a RMS [g]",
+                    f"{m['p_rms']:.4f} / {m['a_rms']:.3f}", "<= 0.01 / <= 0.05",
+                    m["p_rms"] <= 0.01 and m["a_rms"] <= 0.05))
+    return out

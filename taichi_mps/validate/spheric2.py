@@ -575,3 +575,12 @@ def plot(rep, runs, exp):
     axes[-1].set_xlabel("t [s]")
     rep.figure(fig, "spheric2.png", "SPHERIC test 2: water heights and P1, run vs experiment")
     plt.close(fig)
+
+
+def headline(m):
+    """The summary table's rows (:mod:`.summary`): the shipped 3D case's heights and P1."""
+    worst = max(m["rms"][g] for g in GAUGES)
+    return [("Kleefsman et al. (2005) heights H1-H4", "largest height RMS [m], shipped lattice",
+             f"{worst:.3f}", "<= 0.03", worst <= 0.03 and m["status"] == "completed"),
+            ("Kleefsman et al. (2005) sensor P1", "first peak time error, shipped lattice",
+             f"{100 * m['p1_peak_error']:+.1f}%", "within 5%", abs(m["p1_peak_error"]) <= 0.05)]
