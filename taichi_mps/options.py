@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import json
 import math
 from dataclasses import field
 
@@ -66,7 +67,8 @@ def default_at(cls, path):
 
 
 def _fmt(v):
-    return f'"{v}"' if isinstance(v, str) else repr(v)
+    # a string as TOML writes it: quotes and control characters escaped, so a message stays one line
+    return json.dumps(v, ensure_ascii=False) if isinstance(v, str) else repr(v)
 
 
 def allowed_text(m, what):

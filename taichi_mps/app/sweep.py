@@ -17,6 +17,8 @@ finished runs and resumes interrupted ones from their checkpoints.  Every combin
 checked (scene keys, values, particle count) before anything runs: a bad one fails the sweep
 with its combination named, exit 2.
 """
+import csv
+import io
 import json
 import math
 import os
@@ -216,8 +218,11 @@ def write_table(out_dir, rows, varied, meta):
     cols = list(BASE_COLUMNS) + list(varied)
     for r in rows:
         cols += [c for c in r if c not in cols]
-    text = ",".join(cols) + "\n" + "".join(",".join(_fmt(r.get(c)) for c in cols) + "\n" for r in rows)
-    write_text(os.path.join(out_dir, "sweep.csv"), text)
+    out = io.StringIO()
+    w = csv.writer(out, lineterminator="\n")  # a varied value with a comma or a quote stays one cell
+    w.writerow(cols)
+    w.writerows([_fmt(r.get(c)) for c in cols] for r in rows)
+    write_text(os.path.join(out_dir, "sweep.csv"), out.getvalue())
     write_json(os.path.join(out_dir, "sweep.json"), dict(meta, columns=cols, runs=rows))
     return cols
 

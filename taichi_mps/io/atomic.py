@@ -5,6 +5,7 @@ file, never a truncated one.  Files get the permissions an ordinary ``open`` wou
 them (0666 less the umask: 0644 by default), not ``mkstemp``'s private 0600.
 """
 import json
+import math
 import os
 import tempfile
 
@@ -40,7 +41,23 @@ def write_text(path, text: str):
 
 
 def write_json(path, obj):
-    write_text(path, json.dumps(obj, indent=2, sort_keys=False, default=_default) + "\n")
+    """``obj`` as strict JSON: a non-finite number (NaN, inf: "none", as where a still tank
+    can release no energy) is written as null, which every JSON parser reads."""
+    write_text(path, json.dumps(_finite(obj), indent=2, sort_keys=False, default=_default, allow_nan=False) + "\n")
+
+
+def _finite(o):
+    import numpy as np
+
+    if isinstance(o, dict):
+        return {k: _finite(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_finite(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return _finite(o.tolist())
+    if isinstance(o, (float, np.floating)):
+        return float(o) if math.isfinite(o) else None
+    return o
 
 
 def _default(o):

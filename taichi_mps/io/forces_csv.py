@@ -2,8 +2,9 @@
 rewritten atomically at every flush.
 
 Columns: ``t, name, Fx, Fy[, Fz], Mx, My, Mz`` in 3D, ``t, name, Fx, Fy, Mz`` in 2D (N and
-N m; per metre of depth in 2D).
+N m; per metre of depth in 2D).  Written and read through the csv module.
 """
+import csv
 import io
 import math
 
@@ -26,9 +27,9 @@ class ForceTable:
 
     def text(self) -> str:
         out = io.StringIO()
-        out.write(",".join(self.columns) + "\n")
-        for r in self.rows:
-            out.write(",".join([repr(r[0]), r[1]] + ["nan" if math.isnan(v) else repr(v) for v in r[2:]]) + "\n")
+        w = csv.writer(out, lineterminator="\n")
+        w.writerow(self.columns)
+        w.writerows([repr(r[0]), r[1]] + ["nan" if math.isnan(v) else repr(v) for v in r[2:]] for r in self.rows)
         return out.getvalue()
 
     def flush(self):
@@ -37,19 +38,23 @@ class ForceTable:
 
 def read_rows(path):
     """(header, rows) of a forces.csv, each row [t, name, values...]; raises :class:`CSVError`."""
-    with open(path) as fh:
-        head = fh.readline().strip().split(",")
-        if head[:2] != ["t", "name"]:
-            raise CSVError(f"{path}: not a forces.csv (header {head[:2]})")
-        rows = []
-        for lineno, line in enumerate(fh, start=2):
-            parts = line.strip().split(",")
-            if len(parts) != len(head):
-                raise CSVError(f"{path}, line {lineno}: {len(parts)} values, expected {len(head)}")
-            try:
-                rows.append([float(parts[0]), parts[1]] + [float(v) for v in parts[2:]])
-            except ValueError:
-                raise CSVError(f"{path}, line {lineno}: not a number in {line.strip()[:80]!r}") from None
+    with open(path, newline="") as fh:
+        reader = csv.reader(fh)
+        try:
+            head = next(reader, [])
+            if head[:2] != ["t", "name"]:
+                raise CSVError(f"{path}: not a forces.csv (header {head[:2]})")
+            rows = []
+            for parts in reader:
+                lineno = reader.line_num
+                if len(parts) != len(head):
+                    raise CSVError(f"{path}, line {lineno}: {len(parts)} values, expected {len(head)}")
+                try:
+                    rows.append([float(parts[0]), parts[1]] + [float(v) for v in parts[2:]])
+                except ValueError:
+                    raise CSVError(f"{path}, line {lineno}: not a number in {','.join(parts)[:80]!r}") from None
+        except csv.Error as exc:
+            raise CSVError(f"{path}, line {reader.line_num}: {exc}") from None
     return head, rows
 
 

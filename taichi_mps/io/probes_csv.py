@@ -1,4 +1,6 @@
-"""probes.csv: one row per output interval, rewritten atomically at every flush."""
+"""probes.csv: one row per output interval, rewritten atomically at every flush; written and
+read through the csv module (a column name with a comma or a quote stays one column)."""
+import csv
 import io
 import math
 
@@ -26,9 +28,9 @@ class ProbeTable:
 
     def text(self) -> str:
         out = io.StringIO()
-        out.write(",".join(self.columns) + "\n")
-        for r in self.rows:
-            out.write(",".join(_fmt(v) for v in r) + "\n")
+        w = csv.writer(out, lineterminator="\n")
+        w.writerow(self.columns)
+        w.writerows([_fmt(v) for v in r] for r in self.rows)
         return out.getvalue()
 
     def flush(self):
@@ -57,19 +59,23 @@ def _value(text):
 def read(path):
     """probes.csv as {column: list of numbers} (for tests, plots and resume); raises
     :class:`CSVError` on a malformed row."""
-    with open(path) as fh:
-        head = fh.readline().strip().split(",")
-        if not head or not head[0]:
-            raise CSVError(f"{path}: empty file (no header)")
-        cols = {h: [] for h in head}
-        for lineno, line in enumerate(fh, start=2):
-            parts = line.strip().split(",")
-            if len(parts) != len(head):
-                raise CSVError(f"{path}, line {lineno}: {len(parts)} values, expected {len(head)}")
-            try:
-                vals = [_value(v) for v in parts]
-            except ValueError:
-                raise CSVError(f"{path}, line {lineno}: not a number in {line.strip()[:80]!r}") from None
-            for h, v in zip(head, vals):
-                cols[h].append(v)
+    with open(path, newline="") as fh:
+        rows = csv.reader(fh)
+        try:
+            head = next(rows, [])
+            if not head or not head[0]:
+                raise CSVError(f"{path}: empty file (no header)")
+            cols = {h: [] for h in head}
+            for parts in rows:
+                lineno = rows.line_num
+                if len(parts) != len(head):
+                    raise CSVError(f"{path}, line {lineno}: {len(parts)} values, expected {len(head)}")
+                try:
+                    vals = [_value(v.strip()) for v in parts]
+                except ValueError:
+                    raise CSVError(f"{path}, line {lineno}: not a number in {','.join(parts)[:80]!r}") from None
+                for h, v in zip(head, vals):
+                    cols[h].append(v)
+        except csv.Error as exc:
+            raise CSVError(f"{path}, line {rows.line_num}: {exc}") from None
     return cols

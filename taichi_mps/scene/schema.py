@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import re
 from dataclasses import dataclass, field
 from typing import Any, List, Optional, Tuple
 
@@ -236,6 +237,24 @@ class _Checker:
             raise SceneError(f"{self.path}: {exc}") from None
 
 
+# A name that becomes a file or folder name (the scene's run folder, a probe's plot, a solid's
+# forces plot) or a CSV column: letters, digits and _ . + - (a space inside), not starting
+# with a dot, so that it can neither leave its folder (/, ..) nor break a CSV row (, " newline).
+_SAFE_NAME = re.compile(r"^[A-Za-z0-9_+\-][A-Za-z0-9_.+\- ]{0,99}$")
+SAFE_NAME_TEXT = ("a name of letters, digits, '_', '.', '+', '-' and inner spaces (at most 100, not starting "
+                  "with '.' or a space, nor ending in a space)")
+
+
+def safe_name(name: str) -> bool:
+    return bool(_SAFE_NAME.match(name)) and not name.endswith(" ")
+
+
+def safe_file_stem(stem: str) -> str:
+    """A scene file's name made a safe run name (its unsafe characters replaced by '_')."""
+    out = "".join(ch if ch.isalnum() or ch in "_.+-" else "_" for ch in stem).lstrip(".")[:100]
+    return out or "scene"
+
+
 def _check_semantics(s: Scene, c: _Checker):
     d = s.particles.dim
     l0 = s.particles.l0
@@ -304,14 +323,16 @@ def _check_semantics(s: Scene, c: _Checker):
         if w.name:
             if w.name in solids:
                 c.bad(f"wall[{i}].name", w.name, "a name not used by another wall")
-            if "," in w.name or '"' in w.name or "\n" in w.name:
-                c.bad(f"wall[{i}].name", w.name, "a name without commas, quotes or line breaks (forces.csv)")
+            if not safe_name(w.name):
+                c.bad(f"wall[{i}].name", w.name, SAFE_NAME_TEXT)
             solids.add(w.name)
         elif w.moment_about is not None:
             c.fail(f"wall[{i}].moment_about", "only a named wall reports a moment: give it a name")
     names = set()
     for i, p in enumerate(s.probe):
         key = f"probe[{i}]"
+        if not safe_name(p.name):
+            c.bad(key + ".name", p.name, SAFE_NAME_TEXT)
         if p.name in names:
             c.bad(key + ".name", p.name, "a name not used by another probe")
         if p.name in RESERVED:
@@ -419,7 +440,9 @@ def scene_from_dict(raw: dict, path: str = "<scene>") -> Scene:
     except SettingError as exc:
         raise SceneError(f"{path}: {exc}") from None
     if not scene.name:
-        scene.name = os.path.splitext(os.path.basename(path))[0]
+        scene.name = safe_file_stem(os.path.splitext(os.path.basename(path))[0])
+    elif not safe_name(scene.name):
+        c.bad("name", scene.name, SAFE_NAME_TEXT)
     scene.source_path = path
     _check_semantics(scene, c)
     try:

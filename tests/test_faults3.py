@@ -1,0 +1,99 @@
+"""Reliability, round three: one test per defect (names that write outside their run, CSV
+columns broken by a name, summary.json that strict JSON parsers reject)."""
+import json
+import math
+
+import pytest
+
+from helpers import TINY, cli, summary
+from taichi_mps.io import forces_csv, probes_csv
+from taichi_mps.scene.schema import SceneError, scene_from_dict, load_scene
+
+try:
+    import tomllib
+except ImportError:  # pragma: no cover
+    import tomli as tomllib
+
+
+def _scene_text(name=None, probe=None, solid=None):
+    text = TINY
+    if name is not None:
+        text = text.replace('name = "tiny"', f"name = {json.dumps(name)}")
+    if solid is not None:
+        text = text.replace('type = "tank"', f'type = "tank"\nname = {json.dumps(solid)}')
+    if probe is not None:
+        text += f'\n[[probe]]\nname = {json.dumps(probe)}\nkind = "fluid_count"\n'
+    return text
+
+
+UNSAFE = ["../../../../x", "/tmp/abs", "sub/dir", "..", ".hidden", "a,b", 'q"uote', "new\nline", "", " lead",
+          "trail ", "a\\b"]
+
+
+@pytest.mark.parametrize("where", ["name", "probe", "solid"])
+@pytest.mark.parametrize("bad", UNSAFE, ids=repr)
+def test_names_that_become_files_are_safe_file_names(tmp_path, where, bad):
+    """Item 1/2: a scene, probe or solid name that could leave its folder (/, .., absolute) or
+    break a CSV row (comma, quote, newline) is refused naming the key; a safe one loads."""
+    if bad == "" and where != "probe":
+        pytest.skip("an empty scene or solid name is the default (the file's name; an unnamed solid)")
+    raw = tomllib.loads(_scene_text(**{where: bad}))
+    key = {"name": "name", "probe": r"probe\[0\].name", "solid": r"wall\[0\].name"}[where]
+    with pytest.raises(SceneError, match=rf"x.toml: {key} = .*expected a name of letters, digits") as err:
+        scene_from_dict(raw, "x.toml")
+    assert "\n" not in str(err.value)      # one line, the value escaped
+    ok = scene_from_dict(tomllib.loads(_scene_text(**{where: "H1 gauge-2.5_mm+"})), "x.toml")
+    assert ok is not None
+
+
+def test_a_run_named_outside_its_folder_writes_nothing(tmp_path):
+    """Item 1: ``name = "../../x"`` without --out is exit 2 and writes nothing anywhere."""
+    work = tmp_path / "work"
+    work.mkdir()
+    (work / "s.toml").write_text(_scene_text(name="../../escaped"))
+    r = cli("s.toml", "--no-render", "--quiet", cwd=str(work))
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert "name" in r.stderr and "expected a name of letters" in r.stderr
+    assert not (tmp_path / "escaped").exists() and not (work / "renders").exists()
+
+
+def test_a_scene_file_name_is_made_a_safe_run_name(tmp_path):
+    """Without ``name`` the run folder comes from the file's name, its unsafe characters made '_'."""
+    p = tmp_path / "my tank, v2.toml"
+    p.write_text(TINY.replace('name = "tiny"\n', ""))
+    assert load_scene(p).name == "my_tank__v2"
+
+
+def test_csv_files_keep_their_columns_whatever_the_names(tmp_path):
+    """Item 2: probes.csv and forces.csv are written and read by the csv module: a column or
+    solid name with a comma or quote (from a Python caller, past the scene check) stays one
+    cell, and the round trip gives the values back."""
+    path = tmp_path / "probes.csv"
+    t = probes_csv.ProbeTable(str(path), ['a,b', 'q"'])
+    row = {c: 0.0 for c in t.columns}
+    row.update({"step": 1, "a,b": 1.5, 'q"': float("nan")})
+    t.add(row)
+    t.flush()
+    back = probes_csv.read(str(path))
+    assert list(back) == t.columns and back["a,b"] == [1.5] and math.isnan(back['q"'][0])
+    f = forces_csv.ForceTable(str(tmp_path / "forces.csv"), ["Fx", "Fy", "Mz"])
+    f.add(0.5, "left, wall", [1.0, 2.0, 3.0])
+    f.flush()
+    head, rows = forces_csv.read_rows(str(tmp_path / "forces.csv"))
+    assert head == ["t", "name", "Fx", "Fy", "Mz"] and rows == [[0.5, "left, wall", 1.0, 2.0, 3.0]]
+
+
+def test_summary_json_is_strict_json(tmp_path):
+    """Item 7: where a still tank can release no energy the budget's scale is not a number;
+    summary.json writes it as null, so that a strict parser (no NaN) reads the file."""
+    (tmp_path / "s.toml").write_text(TINY.replace("end_time = 0.1", "end_time = 0.01"))
+    r = cli(str(tmp_path / "s.toml"), "--out", str(tmp_path / "o"), "--no-render", "--quiet")
+    assert r.returncode == 0, r.stderr
+
+    def refuse(token):
+        raise ValueError(f"non-standard JSON constant {token}")
+
+    text = (tmp_path / "o" / "summary.json").read_text()
+    s = json.loads(text, parse_constant=refuse)
+    assert s["energy"]["released"] is None
+    assert summary(tmp_path / "o")["status"] == "completed"
