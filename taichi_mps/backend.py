@@ -101,7 +101,8 @@ def init(arch: str = "cpu", precision: str = "f64", quiet: bool = False, **ti_kw
     # No network here and none needed: skip Taichi's version check.
     os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
     kwargs = dict(
-        arch=getattr(ti, arch),
+        # gpu: CUDA where there is one (the SPIR-V backends are refused, check_supported), else the CPU
+        arch=ti.cuda if arch == "gpu" else getattr(ti, arch),
         default_fp=ti.f64 if precision == "f64" else ti.f32,
         default_ip=ti.i32,
         # Results are compared against exact references: no reassociation or
@@ -112,6 +113,36 @@ def init(arch: str = "cpu", precision: str = "f64", quiet: bool = False, **ti_kw
         log_level=ti.WARN,
     )
     kwargs.update(ti_kwargs)
+    _quiet_init(kwargs, quiet)
+    device_arch = str(ti.lang.impl.current_cfg().arch).split(".")[-1]
+    if arch == "gpu" and device_arch != "cuda" and device_arch not in ("x64", "arm64"):
+        ti.reset()
+        kwargs["arch"] = ti.cpu
+        _quiet_init(kwargs, quiet)
+        device_arch = str(ti.lang.impl.current_cfg().arch).split(".")[-1]
+    try:
+        check_supported(device_arch, arch)
+        if arch not in ("cpu", "gpu") and device_arch != arch:
+            # Taichi falls back to the CPU silently when the backend asked for is missing
+            raise UnsupportedBackend(f"--arch {arch}: no {arch.upper()} device or driver found here (Taichi "
+                                     f"found {device_arch}); use --arch cpu, or --arch gpu for any GPU "
+                                     f"with the CPU as the fallback")
+    except UnsupportedBackend:
+        ti.reset()  # leave Taichi uninitialised, so that another init may follow
+        raise
+    _current = {
+        "arch": arch,
+        "precision": precision,
+        "device_arch": device_arch,
+        "taichi_version": ".".join(str(v) for v in ti.__version__),
+        # --arch gpu found no GPU and runs on the CPU: the run says so (terminal, summary.json)
+        "fallback": (f"--arch gpu found no GPU: running on the CPU ({device_arch})"
+                     if arch == "gpu" and device_arch in ("x64", "arm64") else ""),
+    }
+    return dict(_current)
+
+
+def _quiet_init(kwargs, quiet):
     if quiet:
         # ti.init prints "[Taichi] Starting on arch=..." with a plain print
         import contextlib
@@ -121,19 +152,6 @@ def init(arch: str = "cpu", precision: str = "f64", quiet: bool = False, **ti_kw
             ti.init(**kwargs)
     else:
         ti.init(**kwargs)
-    device_arch = str(ti.lang.impl.current_cfg().arch).split(".")[-1]
-    try:
-        check_supported(device_arch, arch)
-    except UnsupportedBackend:
-        ti.reset()  # leave Taichi uninitialised, so that another init may follow
-        raise
-    _current = {
-        "arch": arch,
-        "precision": precision,
-        "device_arch": device_arch,
-        "taichi_version": ".".join(str(v) for v in ti.__version__),
-    }
-    return dict(_current)
 
 
 def _taichi_already_initialised() -> bool:

@@ -97,3 +97,23 @@ def test_summary_json_is_strict_json(tmp_path):
     s = json.loads(text, parse_constant=refuse)
     assert s["energy"]["released"] is None
     assert summary(tmp_path / "o")["status"] == "completed"
+
+
+def test_a_missing_backend_is_refused_and_gpu_falls_back_aloud(tmp_path):
+    """Item 4: --arch cuda where there is no CUDA is exit 2 naming what was found, with nothing
+    written (Taichi itself would run on the CPU and the summary would say cuda); --arch gpu
+    may fall back to the CPU, with a warning on the terminal and in summary.json."""
+    (tmp_path / "s.toml").write_text(TINY.replace("end_time = 0.1", "end_time = 0.01"))
+    r = cli(str(tmp_path / "s.toml"), "--arch", "cuda", "--out", str(tmp_path / "c"), "--no-render")
+    if r.returncode == 0:   # a machine with CUDA: it ran there
+        assert summary(tmp_path / "c")["device_arch"] == "cuda"
+    else:
+        assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+        assert "--arch cuda: no CUDA device or driver found here (Taichi found x64)" in r.stderr
+        assert not (tmp_path / "c").exists()
+    r = cli(str(tmp_path / "s.toml"), "--arch", "gpu", "--out", str(tmp_path / "g"), "--no-render")
+    assert r.returncode == 0, r.stderr
+    s = summary(tmp_path / "g")
+    if s["device_arch"] in ("x64", "arm64"):
+        assert "--arch gpu found no GPU: running on the CPU" in r.stderr
+        assert any("--arch gpu found no GPU" in w for w in s["warnings"]), s["warnings"]

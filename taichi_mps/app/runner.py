@@ -105,6 +105,8 @@ class Runner:
         self.end_time = end_time if end_time is not None else scene.run.end_time
         self.dir.check(overwrite, resume is not None)
         self.warnings = []
+        if backend.current().get("fallback"):
+            self._warn(backend.current()["fallback"])
         resume_file, data = find_resume(resume, self._warn) if resume else (None, None)
         self.built = build(scene, warn=self._warn, check=check_memory)
         self.params = self.built.params
