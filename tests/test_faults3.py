@@ -117,3 +117,17 @@ def test_a_missing_backend_is_refused_and_gpu_falls_back_aloud(tmp_path):
     if s["device_arch"] in ("x64", "arm64"):
         assert "--arch gpu found no GPU: running on the CPU" in r.stderr
         assert any("--arch gpu found no GPU" in w for w in s["warnings"]), s["warnings"]
+
+
+def test_help_lists_the_commands_and_what_each_case_is():
+    """Item 17 (first part): --help names every command; validate --help says what each case is."""
+    r = cli("--help")
+    assert r.returncode == 0
+    for cmd in ("validate", "sweep", "render", "plot", "bench"):
+        assert f"\n  {cmd} " in r.stdout, cmd
+    r = cli("validate", "--help")
+    assert r.returncode == 0
+    text = " ".join(r.stdout.split())
+    for case in ("gradient:", "onset:", "hydrostatic:", "lobovsky:", "dambreak:", "spheric2:", "forces:"):
+        assert case in text, case
+    assert "folder of the reports" in text

@@ -8,6 +8,7 @@ errors); 3 the run diverged or could not write its outputs; 130 / 143 / 129 stop
 SIGINT (Ctrl-C) / SIGTERM / SIGHUP; 1 an internal error (the message gives the path of
 the full traceback).
 """
+import argparse
 import os
 import signal
 import sys
@@ -19,10 +20,18 @@ from ..scene.catalog import DEFAULT_SCENE, resolve_scene
 from .args import Interrupted, Parser, backend_args, non_negative, positive
 
 SUBCOMMANDS = ("run", "render", "plot", "bench", "validate", "sweep")
+COMMANDS_HELP = """commands (python -m taichi_mps COMMAND --help for each):
+  [run] SCENE   run a scene (the default command)
+  validate      the validation cases against their references (reports and the results table)
+  sweep         one scene over a set of values, in parallel or on a Dask cluster
+  render        frames and video again from a run's snapshots
+  plot          a run's probe plots
+  bench         timing table of fixed benchmark cases (and --check: each survives its run)"""
 
 
 def run_parser():
-    p = Parser(prog="python -m taichi_mps", description="Run an MPS scene.")
+    p = Parser(prog="python -m taichi_mps", description="Run an MPS scene.", epilog=COMMANDS_HELP,
+               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("scene", nargs="?", default=DEFAULT_SCENE,
                    help=f"scene file or shipped scene name (default {DEFAULT_SCENE})")
     backend_args(p)

@@ -15,6 +15,11 @@ from ..solver.methods import NAMES as METHODS
 from .runner import run_quiet
 
 CASES = ("gradient", "onset", "hydrostatic", "lobovsky", "dambreak", "spheric2", "forces", "all")
+CASES_HELP = ("gradient: the corrected gradient on linear and smooth fields (seed paper §4(1)); onset: a "
+              "released column against potential flow; hydrostatic: still tanks, the named methods (§4(2)); "
+              "lobovsky: Lobovsky et al. (2014) gauges and sensors; dambreak: the surge front against Martin & "
+              "Moyce (1952); spheric2: SPHERIC test 2 (Kleefsman et al. 2005); forces: loads on solids against "
+              "hydrostatics; all: every case (default)")
 
 
 def spacings(text):
@@ -73,9 +78,10 @@ def numerics_sets(p, sets, method):
 
 def main(argv):
     p = Parser(prog="python -m taichi_mps validate", description="Regenerate the validation reports.")
-    p.add_argument("case", nargs="?", default="all", choices=CASES)
+    p.add_argument("case", nargs="?", default="all", choices=CASES, help=CASES_HELP)
     p.add_argument("--quick", action="store_true", help="coarse, short versions (minutes)")
-    p.add_argument("--out", default=os.path.join("renders", "validation"))
+    p.add_argument("--out", default=os.path.join("renders", "validation"),
+                   help="folder of the reports and the results table (default renders/validation)")
     p.add_argument("--only", action="append", choices=("2D", "3D"), help="hydrostatic: one tank only")
     p.add_argument("--jobs", type=int, default=1,
                    help="lobovsky, spheric2 (and all): runs of their resolution studies at once, each in its own process")
