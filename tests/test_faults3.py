@@ -131,3 +131,19 @@ def test_help_lists_the_commands_and_what_each_case_is():
     for case in ("gradient:", "onset:", "hydrostatic:", "lobovsky:", "dambreak:", "spheric2:", "forces:"):
         assert case in text, case
     assert "folder of the reports" in text
+
+
+def test_list_builds_are_cumulative_across_a_resume(tmp_path):
+    """Item 9: neighbour_list_builds counts from the run's start like steps and the CG
+    statistics: a run resumed from its checkpoint reports the uninterrupted run's count."""
+    text = TINY.replace("end_time = 0.1", "end_time = 0.2\ncheckpoint_interval = 0.1")
+    (tmp_path / "s.toml").write_text(text)
+    full = cli(str(tmp_path / "s.toml"), "--out", str(tmp_path / "full"), "--no-render", "--quiet")
+    part = cli(str(tmp_path / "s.toml"), "--out", str(tmp_path / "part"), "--no-render", "--quiet",
+               "--end-time", "0.1")
+    assert full.returncode == 0 and part.returncode == 0, part.stderr
+    res = cli(str(tmp_path / "s.toml"), "--resume", str(tmp_path / "part"), "--no-render", "--quiet")
+    assert res.returncode == 0, res.stderr
+    a, b = summary(tmp_path / "full"), summary(tmp_path / "part")
+    assert b["steps"] == a["steps"] and b["neighbour_list_builds"] == a["neighbour_list_builds"] > 1, \
+        (a["neighbour_list_builds"], b["neighbour_list_builds"])

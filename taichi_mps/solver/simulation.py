@@ -37,7 +37,7 @@ from .stepping import TimeStepper
 from .undo import StateBuffer
 
 # the keys of state_dict() besides the particle arrays x, v, p, kind
-COUNTERS = ("time", "steps", "removed", "cg_total", "unconverged")
+COUNTERS = ("time", "steps", "removed", "cg_total", "unconverged", "list_builds")
 
 
 @dataclass
@@ -349,7 +349,7 @@ class Simulation:
         snap = self.state.to_numpy()
         out = {k: snap[k] for k in ("x", "v", "p", "kind")}
         out.update(time=self.time, steps=self.steps, removed=self.removed,
-                   cg_total=self.cg_iterations_total, unconverged=self.unconverged)
+                   cg_total=self.cg_iterations_total, unconverged=self.unconverged, list_builds=self.list_builds)
         return out
 
     def load_state_dict(self, d: dict):
@@ -369,6 +369,8 @@ class Simulation:
         self.removed = int(d.get("removed", 0))
         self.cg_iterations_total = int(d.get("cg_total", 0))
         self.unconverged = int(d.get("unconverged", 0))
+        # cumulative like the steps (a checkpoint of an older version has none: from here on)
+        self.list_builds = int(d.get("list_builds", self.list_builds))
         self.last = None
         self._saved = None
         self.invalidate_neighbours()
