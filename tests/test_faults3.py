@@ -147,3 +147,26 @@ def test_list_builds_are_cumulative_across_a_resume(tmp_path):
     a, b = summary(tmp_path / "full"), summary(tmp_path / "part")
     assert b["steps"] == a["steps"] and b["neighbour_list_builds"] == a["neighbour_list_builds"] > 1, \
         (a["neighbour_list_builds"], b["neighbour_list_builds"])
+
+
+def test_the_last_good_checkpoint_is_from_before_the_failure(tmp_path):
+    """Item 5: a block falling out of a wall-less domain stops for lost fluid; the last good
+    checkpoint is the newest from before the loss was detected (fluid in it), no checkpoint holds
+    the emptied state, and resuming from the run's folder does not "complete" without fluid."""
+    text = TINY.replace('[[wall]]\ntype = "tank"\nlo = [0.0, 0.0]\nhi = [0.3, 0.4]\n', "")
+    text = text.replace("end_time = 0.1", "end_time = 1.0\ncheckpoint_interval = 0.05")
+    text = text.replace("lo = [-0.5, -0.5]", "lo = [-0.5, -0.2]")
+    (tmp_path / "s.toml").write_text(text)
+    r = cli(str(tmp_path / "s.toml"), "--out", str(tmp_path / "o"), "--no-render", "--quiet")
+    assert r.returncode == 3, r.stderr
+    s = summary(tmp_path / "o")
+    assert s["status"] == "diverged" and "particles lost" in s["reason"]
+    import numpy as np
+
+    for p in sorted((tmp_path / "o" / "checkpoints").glob("*.npz")):
+        with np.load(p) as z:
+            assert (z["kind"] == 0).sum() == 36, p          # every checkpoint holds the whole block
+    assert s["last_checkpoint"] and s["last_checkpoint"].endswith(sorted(
+        (tmp_path / "o" / "checkpoints").glob("*.npz"))[-1].name)
+    again = cli(str(tmp_path / "s.toml"), "--resume", str(tmp_path / "o"), "--no-render", "--quiet")
+    assert again.returncode == 3 and summary(tmp_path / "o")["status"] == "diverged", again.stderr

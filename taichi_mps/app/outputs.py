@@ -68,6 +68,7 @@ class Outputs:
         self.forces = (forces_csv.ForceTable(rundir.join("forces.csv"), self.loads.columns())
                        if self.loads else None)
         self.force_stats = {}
+        self.last_checkpoint = None   # the newest checkpoint written (or resumed from)
         self.snapshots = []
         self.frames = 0
 
@@ -109,7 +110,8 @@ class Outputs:
 
     def write_due(self, extra, dt=0.0, checkpoints=True):
         """Write whatever is due at the simulation's time; ``extra()`` gives the run's own
-        counters for a checkpoint."""
+        counters for a checkpoint.  ``checkpoints``: False, or a callable asked after the row
+        is written (and judged) whether a due checkpoint may hold this state."""
         t = self.sim.time
         want = [self.out_s.due(t, dt), self.snap_s.due(t, dt), self.frame_s.due(t, dt),
                 self.ckpt_s.due(t, dt) if checkpoints else False]
@@ -123,7 +125,7 @@ class Outputs:
             self._snapshot(snap)
         if want[2]:
             self._frame(snap)
-        if want[3]:
+        if want[3] and (not callable(checkpoints) or checkpoints()):
             self.checkpoint(extra())
 
     # ---- writers -------------------------------------------------------------------------
@@ -201,6 +203,7 @@ class Outputs:
         ckpt.save(path, sim.state_dict(), dict(extra, frames=self.frames))
         # a run resumed from here builds its neighbour list at these positions: so does this one
         sim.invalidate_neighbours()
+        self.last_checkpoint = path
         return path
 
     def finish(self):

@@ -125,6 +125,7 @@ class Runner:
         self.wall_time_before = float(data.get("wall_time", 0.0)) if data is not None else 0.0
         self.status = "running"
         self.reason = ""
+        self._state_failed = False   # stopped on a state judged bad (kept for the outputs only)
         self.signal = None
         self.dir.prepare(overwrite, resume_file is not None)
         try:
@@ -136,6 +137,7 @@ class Runner:
             self._row_stop = None
             if data is not None:
                 self.outputs.restore(self.sim.time, int(data.get("frames", 0)))
+                self.outputs.last_checkpoint = resume_file
         except BaseException:
             self.dir.rollback()
             raise
@@ -219,14 +221,17 @@ class Runner:
                         self._warn(w)
                     if adv.stopped:
                         if adv.kept:
-                            out.write_due(self._extra, adv.info.dt)
+                            # the outputs show the failed state; no checkpoint holds it
+                            out.write_due(self._extra, adv.info.dt, checkpoints=False)
+                            self._state_failed = True
                         self.status = "diverged"
                         self.reason = adv.reason
                         break
                     self.cg_max = max(self.cg_max, adv.info.solve.iterations)
-                    out.write_due(self._extra, adv.info.dt)
+                    out.write_due(self._extra, adv.info.dt, checkpoints=lambda: self._row_stop is None)
                     progress.update()
                     if self._row_stop is not None:
+                        self._state_failed = True
                         self.status = "diverged"
                         self.reason = self._row_stop
                         break
@@ -253,7 +258,10 @@ class Runner:
         sim, out = self.sim, self.outputs
         last = None
         try:
-            if self.status not in ("completed", "completed_with_warnings") or out.checkpoint_every > 0:
+            if self._state_failed:
+                # the last good checkpoint is the newest from before the failure was detected
+                last = out.last_checkpoint
+            elif self.status not in ("completed", "completed_with_warnings") or out.checkpoint_every > 0:
                 last = out.checkpoint(self._extra())
             out.finish()
         except OSError as exc:
