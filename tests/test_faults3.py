@@ -170,3 +170,42 @@ def test_the_last_good_checkpoint_is_from_before_the_failure(tmp_path):
         (tmp_path / "o" / "checkpoints").glob("*.npz"))[-1].name)
     again = cli(str(tmp_path / "s.toml"), "--resume", str(tmp_path / "o"), "--no-render", "--quiet")
     assert again.returncode == 3 and summary(tmp_path / "o")["status"] == "diverged", again.stderr
+
+
+@pytest.mark.parametrize("damage", ["kinds_all_7", "negative_steps", "nan_position", "nan_time", "no_fluid"])
+def test_a_checkpoint_that_cannot_be_a_state_is_refused(tmp_path, damage):
+    """Item 6: hand-edited kinds, a negative step count, a NaN position or time, or no fluid
+    left: the checkpoint is refused like a corrupt one -- --resume DIR falls back to the newest
+    valid one with a warning, --resume FILE is exit 2 naming the file."""
+    import numpy as np
+
+    from taichi_mps.io import checkpoint
+
+    text = TINY.replace("end_time = 0.1", "end_time = 0.04\ncheckpoint_interval = 0.02")
+    (tmp_path / "s.toml").write_text(text)
+    r = cli(str(tmp_path / "s.toml"), "--out", str(tmp_path / "o"), "--no-render", "--quiet")
+    assert r.returncode == 0, r.stderr
+    files = checkpoint.all_in(str(tmp_path / "o" / "checkpoints"))
+    assert len(files) >= 2
+    newest = files[0]
+    with np.load(newest) as z:
+        d = {k: z[k].copy() for k in z.files}
+    if damage == "kinds_all_7":
+        d["kind"][:] = 7
+    elif damage == "negative_steps":
+        d["steps"] = np.int64(-5)
+    elif damage == "nan_position":
+        d["x"][0, 0] = np.nan
+    elif damage == "nan_time":
+        d["time"] = np.float64(np.nan)
+    else:
+        d["kind"][d["kind"] == 0] = 3
+    np.savez_compressed(newest, **d)
+    with pytest.raises(checkpoint.CheckpointError):
+        checkpoint.load(newest)
+    one = cli(str(tmp_path / "s.toml"), "--resume", newest, "--no-render", "--quiet", "--out", str(tmp_path / "o"))
+    assert one.returncode == 2 and "Traceback" not in one.stderr and newest in one.stderr, one.stderr
+    res = cli(str(tmp_path / "s.toml"), "--resume", str(tmp_path / "o"), "--no-render", "--end-time", "0.06")
+    assert res.returncode == 0 and "skipping" in res.stderr, res.stderr
+    s = summary(tmp_path / "o")
+    assert s["resumed_from"] == files[1] and s["particles"]["fluid"] == 36

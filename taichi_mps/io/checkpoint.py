@@ -6,10 +6,12 @@ also carries the run's ``fingerprint`` (what defines the trajectory), which a re
 compares with its own.
 """
 import io
+import math
 import os
 
 import numpy as np
 
+from ..state import FLUID, REMOVED, Kind
 from .atomic import write_bytes
 
 FORMAT = 2   # 2: the fingerprint; format 1 files (no fingerprint) still load
@@ -57,7 +59,30 @@ def load(path) -> dict:
     n = len(out["x"])
     if any(len(out[k]) != n for k in ARRAYS):
         raise CheckpointError(f"{path}: the particle arrays differ in length")
+    _check_contents(path, out)
     return out
+
+
+def _check_contents(path, out):
+    """A checkpoint whose contents cannot be a state of a run is refused like a corrupt one."""
+    kind = np.asarray(out["kind"])
+    if not np.issubdtype(kind.dtype, np.integer) or not np.isin(kind, [int(k) for k in Kind]).all():
+        raise CheckpointError(f"{path}: particle kinds other than {', '.join(k.name for k in Kind)}")
+    if not (kind == FLUID).any():
+        raise CheckpointError(f"{path}: no fluid particle left")
+    alive = kind != REMOVED
+    for k in ("x", "v", "p"):
+        a = np.asarray(out[k], float)
+        if not np.isfinite(a[alive]).all():
+            raise CheckpointError(f"{path}: non-finite {k} of a particle")
+    if not (math.isfinite(out["time"]) and out["time"] >= 0.0):
+        raise CheckpointError(f"{path}: time = {out['time']!r}, expected a finite time >= 0")
+    if out["steps"] < 0 or (out["steps"] == 0) != (out["time"] == 0.0):
+        raise CheckpointError(f"{path}: steps = {out['steps']} at time {out['time']!r}")
+    for k in ("removed", "cg_total", "unconverged", "list_builds"):
+        v = out.get(k)
+        if v is not None and not (isinstance(v, (int, np.integer)) and v >= 0):
+            raise CheckpointError(f"{path}: {k} = {v!r}, expected a count >= 0")
 
 
 def all_in(folder):
