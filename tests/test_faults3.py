@@ -209,3 +209,14 @@ def test_a_checkpoint_that_cannot_be_a_state_is_refused(tmp_path, damage):
     assert res.returncode == 0 and "skipping" in res.stderr, res.stderr
     s = summary(tmp_path / "o")
     assert s["resumed_from"] == files[1] and s["particles"]["fluid"] == 36
+
+
+def test_zero_gravity_says_which_checks_are_off(tmp_path):
+    """Item 7: without gravity the energy and speed checks have no scale; the run says so."""
+    (tmp_path / "s.toml").write_text(TINY.replace("end_time = 0.1", "end_time = 0.01")
+                                     + "\n[physics]\ngravity = [0.0, 0.0]\n")
+    r = cli(str(tmp_path / "s.toml"), "--out", str(tmp_path / "o"), "--no-render", "--quiet")
+    assert r.returncode == 0, r.stderr
+    w = summary(tmp_path / "o")["warnings"]
+    assert any("gravity is zero" in x and "energy" in x and "speed" in x for x in w), w
+    assert "gravity is zero" in r.stderr

@@ -135,6 +135,9 @@ class Runner:
                                        n_fluid0=int((kind == FLUID).sum()), dt=self.params.dt,
                                        speed_scale=self.outputs.budget.speed_scale)
             self._row_stop = None
+            if not any(self.params.gravity):
+                self._warn("physics.gravity is zero: the energy-growth and speed checks ([health] energy, speed) "
+                           "are off, since both scale with gravity (the releasable energy, sqrt(2 g H))")
             if data is not None:
                 self.outputs.restore(self.sim.time, int(data.get("frames", 0)))
                 self.outputs.last_checkpoint = resume_file
