@@ -220,3 +220,20 @@ def test_zero_gravity_says_which_checks_are_off(tmp_path):
     w = summary(tmp_path / "o")["warnings"]
     assert any("gravity is zero" in x and "energy" in x and "speed" in x for x in w), w
     assert "gravity is zero" in r.stderr
+
+
+def test_bad_input_found_late_is_still_exit_2(tmp_path):
+    """Item 15 (two of its cases): a nearest_wall pressure probe in a scene without walls, and
+    `plot` on a corrupt summary.json, were internal failures (exit 1); both are bad input."""
+    text = TINY.replace('[[wall]]\ntype = "tank"\nlo = [0.0, 0.0]\nhi = [0.3, 0.4]\n', "")
+    text += '\n[[probe]]\nname = "w"\nkind = "pressure"\nposition = [0.1, 0.0]\nmethod = "nearest_wall"\n'
+    (tmp_path / "nw.toml").write_text(text)
+    r = cli(str(tmp_path / "nw.toml"), "--out", str(tmp_path / "o"), "--no-render", "--quiet")
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert 'probe[0] (w).method = "nearest_wall": the scene has no [[wall]]' in r.stderr
+    assert not (tmp_path / "o").exists()
+    (tmp_path / "ok.toml").write_text(TINY.replace("end_time = 0.1", "end_time = 0.01"))
+    assert cli(str(tmp_path / "ok.toml"), "--out", str(tmp_path / "p"), "--no-render", "--quiet").returncode == 0
+    (tmp_path / "p" / "summary.json").write_text("{bad")
+    r = cli("plot", str(tmp_path / "p"))
+    assert r.returncode == 2 and "not a run summary" in r.stderr and "internal failure" not in r.stderr, r.stderr

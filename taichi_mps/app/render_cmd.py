@@ -14,7 +14,7 @@ from ..io.probes_csv import CSVError
 from ..io.vtk import VTKError, read_pvd, read_vtp
 from ..render import RENDERERS, FrameRenderer, tank_boxes
 from ..render.colors import FIELDS as COLOR_FIELDS
-from ..render.plots import PlotsUnavailable, plot_run
+from ..render.plots import NotARun, PlotsUnavailable, plot_run
 from ..render.view import Camera3D
 from ..scene.schema import scene_from_dict
 from .args import Parser, backend_args
@@ -113,7 +113,7 @@ def cmd_plot(argv):
     a = p.parse_args(argv)
     try:
         files = plot_run(a.run_dir)
-    except (PlotsUnavailable, FileNotFoundError, CSVError) as exc:
+    except (PlotsUnavailable, FileNotFoundError, CSVError, NotARun) as exc:
         raise RenderError(str(exc)) from None
     print(f"{len(files)} plots in {os.path.join(a.run_dir, 'plots')}", file=sys.stderr)
     return 0

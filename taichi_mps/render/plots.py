@@ -8,6 +8,10 @@ class PlotsUnavailable(RuntimeError):
     pass
 
 
+class NotARun(ValueError):
+    """A run folder whose summary.json cannot be read."""
+
+
 def plot_run(run_dir, out_dir=None):
     """One PNG per probe column of ``run_dir/probes.csv``, with its reference if declared."""
     try:
@@ -26,8 +30,13 @@ def plot_run(run_dir, out_dir=None):
     meta = {}
     summ = os.path.join(run_dir, "summary.json")
     if os.path.isfile(summ):
-        with open(summ) as fh:
-            meta = json.load(fh).get("probes", {})
+        try:
+            with open(summ) as fh:
+                meta = json.load(fh).get("probes", {})
+            if not isinstance(meta, dict):
+                raise TypeError("'probes' is not a table")
+        except (ValueError, AttributeError, TypeError) as exc:
+            raise NotARun(f"{summ}: not a run summary ({type(exc).__name__}: {exc})") from None
     out_dir = out_dir or os.path.join(run_dir, "plots")
     os.makedirs(out_dir, exist_ok=True)
     written = []

@@ -138,6 +138,9 @@ def check_probes(scene: Scene):
                 raise SceneError(f"{path}: {key}.position = {p.position} lies inside a wall; a kernel "
                                  f"pressure probe averages fluid, so place it in the fluid (or use "
                                  f'method = "nearest_wall")')
+        if p.kind == "pressure" and p.method == "nearest_wall" and not scene.wall:
+            raise SceneError(f'{path}: {key}.method = "nearest_wall": the scene has no [[wall]] to read; '
+                             f'use method = "kernel" (the fluid around the position)')
         if p.kind == "water_level" and p.x is not None:
             xs = np.array(p.x)
             if np.any(xs < lo[:-1]) or np.any(xs > hi[:-1]):
