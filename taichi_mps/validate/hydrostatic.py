@@ -29,7 +29,9 @@ CASES = ("iribe_nakaza_1", "iribe_nakaza_2", "iribe_nakaza_3", "classical", "def
 def setups(quick):
     """(label, scene name, overrides, depth) of the tanks to run."""
     if quick:
-        return [("2D", "hydrostatic_2d", ["particles.l0=0.05", "run.end_time=1.0"], 0.5),
+        # the domain grown for the classical method's five wall + dummy layers at l0 = 5 cm
+        return [("2D", "hydrostatic_2d", ["particles.l0=0.05", "run.end_time=1.0", "domain.lo=[-0.3, -0.3]",
+                                          "domain.hi=[0.8, 1.2]"], 0.5),
                 ("3D", "hydrostatic_3d", ["particles.l0=1.0", "numerics.dt=0.02", "run.end_time=4.0"], 15.0)]
     return [("2D", "hydrostatic_2d", ["run.end_time=10.0"], 0.5),
             ("3D", "hydrostatic_3d", [], 15.0)]
