@@ -51,8 +51,9 @@ def build(scene: Scene, warn: Optional[Callable[[str], None]] = None,
     if check is not None:
         check(scene, count_particles(scene), params)
     origin = lattice_origin(scene)
-    x, kind, v, owner, shapes = _particles(scene, origin, warn)
-    return BuiltScene(scene, params, x, kind, v, owner, origin, solid_regions(scene), obstacles(scene, shapes))
+    regions = solid_regions(scene)
+    x, kind, v, owner, shapes = _particles(scene, origin, warn, regions)
+    return BuiltScene(scene, params, x, kind, v, owner, origin, regions, obstacles(scene, shapes))
 
 
 def solver_params(scene: Scene) -> SolverParams:
@@ -121,12 +122,12 @@ def _inside_solid(pos, regions):
     return False
 
 
-def check_probes(scene: Scene):
+def check_probes(scene: Scene, regions=None):
     """Every probe measures somewhere the fluid can be: inside the domain, and (a kernel
     pressure probe, a gauge line) not buried in a solid."""
     path = scene.source_path or scene.name
     lo, hi = np.array(scene.domain.lo), np.array(scene.domain.hi)
-    regions = solid_regions(scene)
+    regions = solid_regions(scene) if regions is None else regions
     for i, p in enumerate(scene.probe):
         key = f"probe[{i}] ({p.name})"
         if p.position is not None:
@@ -253,10 +254,11 @@ def build_particles_owned(scene: Scene, warn=None):
     return _particles(scene, lattice_origin(scene), warn)[:4]
 
 
-def _particles(scene: Scene, origin, warn):
-    """(x, kind, v, owner, {wall index: shape} of the mesh solids)."""
+def _particles(scene: Scene, origin, warn, regions=None):
+    """(x, kind, v, owner, {wall index: shape} of the mesh solids); ``regions``: the walls'
+    leak regions, when already computed."""
     check_geometry(scene)
-    check_probes(scene)
+    check_probes(scene, regions)
     l0 = scene.particles.l0
     d = scene.particles.dim
     dummy_default = builder.default_dummy_layers(scene.numerics.re_nd)
