@@ -237,3 +237,32 @@ def test_bad_input_found_late_is_still_exit_2(tmp_path):
     (tmp_path / "p" / "summary.json").write_text("{bad")
     r = cli("plot", str(tmp_path / "p"))
     assert r.returncode == 2 and "not a run summary" in r.stderr and "internal failure" not in r.stderr, r.stderr
+
+
+def test_sweep_resume_reuses_only_runs_of_the_same_settings(tmp_path):
+    """Item 3: --resume keeps a finished run (and its exit code) only when its resolved
+    configuration is this sweep's; after another --set or --end-time it is run again."""
+    import csv as csvmod
+
+    (tmp_path / "s.toml").write_text(TINY)
+    out = tmp_path / "sw"
+    args = ["sweep", str(tmp_path / "s.toml"), "--vary", "numerics.dt=2e-3,1e-3", "--jobs", "2",
+            "--end-time", "0.01", "--out", str(out)]
+    assert cli(*args).returncode == 0
+    run = out / "dt=2e-3"
+    stamp = (run / "summary.json").stat().st_mtime_ns
+
+    def rows():
+        with open(out / "sweep.csv") as fh:
+            return list(csvmod.DictReader(fh))
+
+    r = cli(*args, "--resume")
+    assert r.returncode == 0, r.stderr
+    assert (run / "summary.json").stat().st_mtime_ns == stamp                 # same settings: kept
+    assert [row["exit_code"] for row in rows()] == ["0", "0"]                  # its exit code too
+    r = cli(*args, "--resume", "--set", "physics.nu=1e-2")
+    assert r.returncode == 0, r.stderr
+    assert summary(run)["config"]["physics"]["nu"] == 1e-2                      # run again
+    r = cli(*args[:-4], "--end-time", "0.02", "--out", str(out), "--resume", "--set", "physics.nu=1e-2")
+    assert r.returncode == 0, r.stderr
+    assert summary(run)["simulated_time"] == pytest.approx(0.02)

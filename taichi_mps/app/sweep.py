@@ -128,9 +128,11 @@ def run_one(job):
     summ_path = os.path.join(out, "summary.json")
     prior = _read_json(summ_path)
     args = [sys.executable, "-m", "taichi_mps", job["scene"], "--out", out, "--no-render", "--quiet"] + job["args"]
-    if job["resume"] and prior is not None and prior.get("status") in FINISHED:
-        return dict(job, record=prior, exit_code=None, skipped=True)
-    if job["resume"] and prior is not None and prior.get("status") == "interrupted" and \
+    # a run made with other settings (another --set or --end-time) is not this sweep's: run it again
+    same = prior is not None and (job.get("config") is None or _normal(prior.get("config")) == job["config"])
+    if job["resume"] and same and prior.get("status") in FINISHED:
+        return dict(job, record=prior, exit_code=prior.get("exit_status"), skipped=True)
+    if job["resume"] and same and prior.get("status") == "interrupted" and \
             os.path.isdir(os.path.join(out, "checkpoints")):
         args += ["--resume", out]
     else:
@@ -149,6 +151,11 @@ def run_one(job):
             _CHILDREN.discard(proc)
     record = _read_json(summ_path)
     return dict(job, record=record, exit_code=proc.returncode, skipped=False, stderr=(err or "")[-2000:])
+
+
+def _normal(config):
+    """A resolved configuration as summary.json holds it (JSON types), for comparison."""
+    return json.loads(json.dumps(config, default=str))
 
 
 def _read_json(path):
@@ -355,8 +362,12 @@ def main(argv):
     base_args = ["--arch", a.arch, "--precision", a.precision]
     for s in a.set:
         base_args += ["--set", s]
+    from ..scene.schema import scene_to_dict
+
     work = [{"scene": scene_path, "out": os.path.join(out_dir, n), "resume": a.resume, "env": env,
-             "args": base_args + sum((["--set", f"{k}={v}"] for k, v in c), [])} for n, c in zip(names, combos)]
+             "config": _normal(scene_to_dict(sc)),
+             "args": base_args + sum((["--set", f"{k}={v}"] for k, v in c), [])}
+            for n, c, sc in zip(names, combos, scenes)]
     meta = {"scene": scene_path, "varied": keys, "zip": a.zip, "jobs": jobs, "threads_per_run": threads,
             "scheduler": a.scheduler, "arch": a.arch, "precision": a.precision, "set": a.set}
     print(f"sweep: {len(work)} runs of {scenes[0].name} in {out_dir}"
