@@ -266,3 +266,20 @@ def test_sweep_resume_reuses_only_runs_of_the_same_settings(tmp_path):
     r = cli(*args[:-4], "--end-time", "0.02", "--out", str(out), "--resume", "--set", "physics.nu=1e-2")
     assert r.returncode == 0, r.stderr
     assert summary(run)["simulated_time"] == pytest.approx(0.02)
+
+
+def test_a_sweep_checks_geometry_up_front_and_keeps_every_failure_s_reason(tmp_path):
+    """Item 13: a combination whose geometry is bad fails the whole sweep before anything runs
+    (exit 2, naming it); a run that still fails on bad input keeps its message in sweep.csv."""
+    from taichi_mps.app import sweep
+
+    (tmp_path / "s.toml").write_text(TINY)
+    r = cli("sweep", str(tmp_path / "s.toml"), "--vary", "fluid.0.lo=[0.0,0.0],[-0.1,0.0]", "--end-time", "0.01",
+            "--out", str(tmp_path / "sw"))
+    assert r.returncode == 2 and "sweep combination fluid.0.lo=[-0.1,0.0]" in r.stderr and "overlaps" in r.stderr, \
+        r.stderr
+    assert not (tmp_path / "sw").exists()
+    failed = {"out": str(tmp_path / "sw" / "x"), "record": None, "exit_code": 2,
+              "stderr": "[Taichi] version\nerror: s.toml: wall[1].file: cannot read: No such file or directory\n"}
+    row = sweep.row_of(failed, [("numerics.dt", "1e-3")], load_scene(tmp_path / "s.toml"))
+    assert row["status"] == "failed" and row["reason"] == "s.toml: wall[1].file: cannot read: No such file or directory"

@@ -37,7 +37,7 @@ from .args import Interrupted, Parser, backend_args, positive
 # (mean - reference)/reference, where the probe declares a reference), then ref_<figure> for
 # the reference errors of a scene with measured data (taichi_mps.validate.references)
 BASE_COLUMNS = ("run", "status", "exit_code", "wall_time_s", "particle_steps_per_s", "steps", "simulated_time",
-                "energy_growth_max", "speed_ratio_max", "removed_particles")
+                "energy_growth_max", "speed_ratio_max", "removed_particles", "reason")
 FINISHED = ("completed", "completed_with_warnings", "diverged", "failed")
 _STOP = threading.Event()
 _CHILDREN = set()
@@ -104,7 +104,7 @@ def run_name(combo):
 
 def check_combinations(scene_path, base_sets, combos):
     """Load and check every combination's scene (keys, values, counts) before anything runs."""
-    from ..scene.build import count_particles, solver_params
+    from ..scene.build import check_geometry, check_probes, count_particles, solver_params
     from ..scene.schema import load_scene
 
     scenes = []
@@ -114,6 +114,8 @@ def check_combinations(scene_path, base_sets, combos):
             sc = load_scene(scene_path, sets)
             solver_params(sc)
             count_particles(sc)
+            check_geometry(sc)
+            check_probes(sc)
         except SceneError as exc:
             label = ", ".join(f"{k}={v}" for k, v in combo) or "the base scene"
             raise SceneError(f"sweep combination {label}: {exc}") from None
@@ -178,6 +180,14 @@ def _stop_children(signum=signal.SIGINT):
 
 
 # ---- the table ---------------------------------------------------------------------------
+def _last_line(result):
+    """The message of a run that failed before writing its summary (bad input: exit 2)."""
+    if result.get("exit_code") in (None, 0):
+        return ""
+    lines = [ln.strip() for ln in (result.get("stderr") or "").splitlines() if ln.strip()]
+    return lines[-1][len("error: "):] if lines and lines[-1].startswith("error: ") else (lines[-1] if lines else "")
+
+
 def row_of(result, combo, scene):
     """One sweep.csv row: the base columns, the varied values, probe and reference figures."""
     from ..io import probes_csv
@@ -191,7 +201,7 @@ def row_of(result, combo, scene):
            "simulated_time": rec.get("simulated_time"),
            "energy_growth_max": (rec.get("energy") or {}).get("max_growth"),
            "speed_ratio_max": (rec.get("energy") or {}).get("max_speed_ratio"),
-           "removed_particles": rec.get("removed_particles")}
+           "removed_particles": rec.get("removed_particles"), "reason": rec.get("reason") or _last_line(result)}
     for k, v in combo:
         row[k] = v
     try:
