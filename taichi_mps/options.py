@@ -68,6 +68,8 @@ def default_at(cls, path):
 
 def _fmt(v):
     # a string as TOML writes it: quotes and control characters escaped, so a message stays one line
+    if isinstance(v, bool):
+        return "true" if v else "false"
     return json.dumps(v, ensure_ascii=False) if isinstance(v, str) else repr(v)
 
 

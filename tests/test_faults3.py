@@ -283,3 +283,30 @@ def test_a_sweep_checks_geometry_up_front_and_keeps_every_failure_s_reason(tmp_p
               "stderr": "[Taichi] version\nerror: s.toml: wall[1].file: cannot read: No such file or directory\n"}
     row = sweep.row_of(failed, [("numerics.dt", "1e-3")], load_scene(tmp_path / "s.toml"))
     assert row["status"] == "failed" and row["reason"] == "s.toml: wall[1].file: cannot read: No such file or directory"
+
+
+def test_messages_say_what_is_wrong(tmp_path):
+    """Item 16 (six of its cases): a UTF-8 byte-order mark is read, not a syntax error; a
+    boolean is shown as TOML writes it; a FIFO or a broken link is "not a regular file", not
+    "no such file"; --out "" and --threads-per-run 0 are refused; a --no-render run that
+    diverges does not speak of frames and video."""
+    import os
+
+    (tmp_path / "bom.toml").write_bytes("\ufeff".encode() + TINY.replace("end_time = 0.1", "end_time = 0.01").encode())
+    assert load_scene(tmp_path / "bom.toml").name == "tiny"
+    with pytest.raises(SceneError, match=r"particles.dim = true: expected one of 2, 3"):
+        scene_from_dict(tomllib.loads(TINY.replace("dim = 2", "dim = true")), "x.toml")
+    os.mkfifo(tmp_path / "fifo.toml")
+    os.symlink(tmp_path / "gone.toml", tmp_path / "link.toml")
+    for name in ("fifo.toml", "link.toml"):
+        r = cli(str(tmp_path / name), "--no-render")
+        assert r.returncode == 2 and "is not a regular file" in r.stderr, r.stderr
+    r = cli(str(tmp_path / "bom.toml"), "--out", "", "--no-render")
+    assert r.returncode == 2 and '--out ""' in r.stderr and not (tmp_path / "renders").exists(), r.stderr
+    r = cli("sweep", str(tmp_path / "bom.toml"), "--vary", "numerics.dt=1e-3,2e-3", "--threads-per-run", "0",
+            "--out", str(tmp_path / "sw"))
+    assert r.returncode == 2 and "--threads-per-run 0: expected at least 1" in r.stderr, r.stderr
+    (tmp_path / "div.toml").write_text(TINY.replace("dt = 2e-3", "dt = 0.5"))
+    r = cli(str(tmp_path / "div.toml"), "--out", str(tmp_path / "d"), "--no-render", "--quiet")
+    assert r.returncode == 3 and "The run diverged" in r.stderr, r.stderr
+    assert "frames and video" not in r.stderr

@@ -15,7 +15,7 @@ import sys
 import tempfile
 import traceback
 
-from ..errors import InputError
+from ..errors import InputError, UsageError
 from ..scene.catalog import DEFAULT_SCENE, resolve_scene
 from .args import Interrupted, Parser, backend_args, non_negative, positive
 
@@ -76,6 +76,8 @@ def cmd_run(argv):
     scene = load_scene(path, args.overrides)
     if args.end_time is not None:
         scene.run.end_time = args.end_time
+    if args.out is not None and not args.out.strip():
+        raise UsageError('--out "": expected a folder (leave --out out for renders/<scene>)')
     out = args.out or os.path.join("renders", scene.name)
     if args.resume and not args.out and os.path.isdir(args.resume):
         out = args.resume
@@ -138,9 +140,9 @@ def _report(summary, out):
         for w in s["warnings"]:
             print(f"  - {w}", file=sys.stderr)
     if s["status"] == "diverged":
+        saved = "probes.csv, summary.json" + (", frames and video so far" if s.get("frames") else "")
         print(f"\nThe run diverged: {s['reason']}.\nEverything up to the last good state is saved in "
-              f"{out} (probes.csv, summary.json, frames and video so far); the last good checkpoint is "
-              f"{s.get('last_checkpoint')}.", file=sys.stderr)
+              f"{out} ({saved}); the last good checkpoint is {s.get('last_checkpoint')}.", file=sys.stderr)
     if s["status"] == "failed":
         print(f"\nThe run failed: {s['reason']}.", file=sys.stderr)
     if s["status"] == "interrupted":

@@ -362,6 +362,8 @@ def main(argv):
     cores = os.cpu_count() or 1
     if a.jobs is not None and a.jobs < 1:
         raise UsageError(f"--jobs {a.jobs}: expected at least 1")
+    if a.threads_per_run is not None and a.threads_per_run < 1:
+        raise UsageError(f"--threads-per-run {a.threads_per_run}: expected at least 1")
     threads = a.threads_per_run or max(1, cores // (a.jobs or min(cores, len(combos))))
     jobs = a.jobs or max(1, min(len(combos), cores // threads))
     # Taichi reads TI_CPU_MAX_NUM_THREADS; on a cluster the workers' cores are unknown here,

@@ -37,6 +37,8 @@ def resolve_scene(name: str) -> str:
         return name
     if os.path.isdir(name):
         raise SceneError(f"scene '{name}' is a directory, not a scene file")
+    if os.path.exists(name) or os.path.islink(name):
+        raise SceneError(f"scene '{name}' is not a regular file (a device, a pipe or a broken link)")
     cand = scenes_dir() / (name if name.endswith(".toml") else name + ".toml")
     if cand.is_file():
         return str(cand)

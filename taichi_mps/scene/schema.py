@@ -415,7 +415,7 @@ def load_scene(path, overrides=()) -> Scene:
     except OSError as exc:
         raise SceneError(f"{path}: cannot read: {exc.strerror or exc}") from None
     try:
-        text = data.decode("utf-8")
+        text = data.decode("utf-8-sig")  # a byte-order mark (Windows editors) is not part of the TOML
     except UnicodeDecodeError as exc:
         raise SceneError(f"{path}: not UTF-8 text (byte {exc.start})") from None
     try:
