@@ -310,3 +310,45 @@ def test_messages_say_what_is_wrong(tmp_path):
     r = cli(str(tmp_path / "div.toml"), "--out", str(tmp_path / "d"), "--no-render", "--quiet")
     assert r.returncode == 3 and "The run diverged" in r.stderr, r.stderr
     assert "frames and video" not in r.stderr
+
+
+def test_overwrite_then_sigkill_keeps_the_old_run(tmp_path):
+    """Item 11: --overwrite keeps the old run (moved aside in the folder) until the new run has
+    ended with its summary; a new run killed outright after its first outputs leaves it whole."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from helpers import ROOT
+
+    (tmp_path / "s.toml").write_text(TINY.replace("end_time = 0.1", "end_time = 0.02"))
+    out = tmp_path / "o"
+    assert cli(str(tmp_path / "s.toml"), "--out", str(out), "--no-render", "--quiet").returncode == 0
+    old = (out / "probes.csv").read_text()
+    (tmp_path / "long.toml").write_text(TINY.replace("end_time = 0.1", "end_time = 50.0"))
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen([sys.executable, "-m", "taichi_mps", str(tmp_path / "long.toml"), "--out", str(out),
+                             "--overwrite", "--no-render", "--quiet"], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline:   # the new run's first rows are on disk
+            p = out / "probes.csv"
+            if p.exists() and p.read_text() != old and len(p.read_text().splitlines()) > 3:
+                break
+            time.sleep(0.2)
+        else:
+            pytest.fail("the new run wrote no rows")
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    aside = [d for d in out.iterdir() if d.name.startswith(".replaced-")]
+    assert len(aside) == 1 and (aside[0] / "probes.csv").read_text() == old
+    assert (aside[0] / "summary.json").is_file()
+    # a run that ends normally removes the one it replaced
+    assert cli(str(tmp_path / "s.toml"), "--out", str(tmp_path / "p"), "--no-render", "--quiet").returncode == 0
+    assert cli(str(tmp_path / "s.toml"), "--out", str(tmp_path / "p"), "--no-render", "--quiet",
+               "--overwrite").returncode == 0
+    assert not [d for d in (tmp_path / "p").iterdir() if d.name.startswith(".replaced-")]

@@ -26,8 +26,9 @@ FOLDERS = ("frames", "particles", "checkpoints", "plots")
 class RunDir:
     """A run folder.  ``prepare`` is the first thing that touches it, after every check of
     the new run has passed; with ``overwrite`` the old run is moved aside into a hidden
-    folder, deleted by :meth:`commit` once the new run has written its first outputs, or
-    put back by :meth:`rollback` if the new one fails before that."""
+    folder (``.replaced-PID-TIME``), deleted by :meth:`commit` once the new run has ended and
+    written its summary, or put back by :meth:`rollback` if the new one fails before its
+    first outputs.  A new run killed outright (SIGKILL, power loss) leaves the old one there."""
 
     def __init__(self, path: str):
         self.path = path
@@ -68,7 +69,7 @@ class RunDir:
                            f"{exc.strerror or exc}") from None
 
     def commit(self):
-        """The new run has written its first outputs: the old one goes."""
+        """The new run has ended with its summary: the old one goes."""
         if self.aside is not None:
             shutil.rmtree(self.aside, ignore_errors=True)
             self.aside = None

@@ -215,7 +215,6 @@ class Runner:
             except BaseException:
                 self.dir.rollback()
                 raise
-            self.dir.commit()
             eps = 1e-9 * max(1.0, self.end_time)
             try:
                 while sim.time < self.end_time - eps and stop["signal"] is None:
@@ -281,6 +280,9 @@ class Runner:
         summ["exit_status"] = exit_status(summ)
         try:
             write_json(self.dir.join("summary.json"), summ)
+            # the new run has ended with its summary (and a checkpoint wherever it stopped
+            # short): only now does the run it replaced go
+            self.dir.commit()
         except OSError as exc:
             summ["status"] = "failed"
             summ["reason"] = (summ["reason"] + "; " if summ["reason"] else "") + \
