@@ -352,3 +352,29 @@ def test_overwrite_then_sigkill_keeps_the_old_run(tmp_path):
     assert cli(str(tmp_path / "s.toml"), "--out", str(tmp_path / "p"), "--no-render", "--quiet",
                "--overwrite").returncode == 0
     assert not [d for d in (tmp_path / "p").iterdir() if d.name.startswith(".replaced-")]
+
+
+def test_a_polygon_that_crosses_itself_is_refused(tmp_path):
+    """Item 8 (2D): a bowtie polygon is exit 2 naming its two crossing edges; the same points in
+    outline order, and a concave polygon, load."""
+    base = tomllib.loads(TINY.replace("end_time = 0.1", "end_time = 0.01"))
+
+    def with_wall(vertices):
+        raw = dict(base)
+        raw["wall"] = base["wall"] + [{"type": "mesh", "vertices": vertices}]
+        return raw
+
+    bowtie = [[0.1, 0.0], [0.2, 0.1], [0.2, 0.0], [0.1, 0.1]]
+    with pytest.raises(SceneError, match=r"wall\[1\]: the polygon crosses itself \(edge 0: .* and edge 2"):
+        from taichi_mps.scene.build import build
+        build(scene_from_dict(with_wall(bowtie), "x.toml"))
+    from taichi_mps.scene.mesh import _self_crossing
+    import numpy as np
+
+    def seg(pts):
+        pts = np.asarray(pts, float)
+        return np.stack([pts, np.roll(pts, -1, axis=0)], 1)
+
+    assert _self_crossing(seg([[0.1, 0.0], [0.2, 0.0], [0.2, 0.1], [0.1, 0.1]])) is None
+    assert _self_crossing(seg([[0, 0], [4, 0], [4, 4], [2, 1], [0, 4]])) is None        # concave
+    assert _self_crossing(seg(bowtie)) == (0, 2)

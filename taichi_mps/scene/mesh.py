@@ -208,6 +208,11 @@ def shape_of(item, dim, scene_dir, where):
         pts = pts * item.scale @ np.array([[c, s], [-s, c]])
         pts = pts + np.asarray(item.translate or [0.0, 0.0])
         seg = np.stack([pts, np.roll(pts, -1, axis=0)], 1)
+        crossing = _self_crossing(seg)
+        if crossing is not None:
+            i, j = crossing
+            raise SceneError(f"{where}: the polygon crosses itself (edge {i}: {seg[i].tolist()} and edge {j}: "
+                             f"{seg[j].tolist()}); give its vertices in order round its outline")
         return Shape(seg, where)
     mesh = load_mesh_file(os.path.join(scene_dir, item.file), where)
     rot = item.rotate or [0.0, 0.0, 0.0]
@@ -236,6 +241,27 @@ def shape_of(item, dim, scene_dir, where):
     keep = [k for k in range(3) if k != a]
     seg2 = seg[:, :, keep] + np.asarray(item.translate or [0.0, 0.0])
     return Shape(seg2, where)
+
+
+def _self_crossing(seg):
+    """(i, j) of the first two non-adjacent edges of a closed polygon that intersect, or None
+    (all pairs at once: polygons are given by hand, a few hundred vertices at most)."""
+    n = len(seg)
+    if n < 4:
+        return None
+    a, b = seg[:, 0], seg[:, 1]
+    i, j = np.triu_indices(n, 2)
+    keep = ~((i == 0) & (j == n - 1))          # the closing edge meets the first at a vertex
+    i, j = i[keep], j[keep]
+
+    def orient(p, q, r):
+        u, w = q - p, r - p
+        return np.sign(u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0])
+
+    d1, d2 = orient(a[j], b[j], a[i]), orient(a[j], b[j], b[i])
+    d3, d4 = orient(a[i], b[i], a[j]), orient(a[i], b[i], b[j])
+    hit = np.flatnonzero((d1 * d2 < 0) & (d3 * d4 < 0))
+    return (int(i[hit[0]]), int(j[hit[0]])) if len(hit) else None
 
 
 def _read_polygon_csv(path, where):
