@@ -346,6 +346,7 @@ def test_overwrite_then_sigkill_keeps_the_old_run(tmp_path):
         proc.wait()
     aside = [d for d in out.iterdir() if d.name.startswith(".replaced-")]
     assert len(aside) == 1 and (aside[0] / "probes.csv").read_text() == old
+    assert summary(out)["status"] == "running"      # item 16: the killed run's own summary
     assert (aside[0] / "summary.json").is_file()
     # a run that ends normally removes the one it replaced
     assert cli(str(tmp_path / "s.toml"), "--out", str(tmp_path / "p"), "--no-render", "--quiet").returncode == 0

@@ -212,6 +212,8 @@ class Runner:
         try:
             try:
                 out.write_due(self._extra, checkpoints=False)
+                # a run killed outright (SIGKILL) still leaves a summary saying what it was
+                write_json(self.dir.join("summary.json"), self._summary(steps0))
             except BaseException:
                 self.dir.rollback()
                 raise
@@ -256,6 +258,13 @@ class Runner:
             for s, h in old.items():
                 signal.signal(s, h)
 
+    def _summary(self, steps0):
+        sim = self.sim
+        return summary(self.scene, sim, self.outputs, status=self.status, reason=self.reason, counts=self.counts,
+                       wall=self.wall_time_before + self._elapsed(),
+                       rate=sum(self.counts.values()) * (sim.steps - steps0) / max(self._elapsed(), 1e-9),
+                       cg_max=self.cg_max, warnings=self.warnings, resumed_from=self.resumed_from)
+
     def _finish(self, steps0):
         sim, out = self.sim, self.outputs
         last = None
@@ -270,10 +279,7 @@ class Runner:
             self.status = "failed"
             self.reason = (self.reason + "; " if self.reason else "") + \
                 f"the final outputs could not be written: {exc.strerror or exc}"
-        summ = summary(self.scene, sim, out, status=self.status, reason=self.reason, counts=self.counts,
-                       wall=self.wall_time_before + self._elapsed(),
-                       rate=sum(self.counts.values()) * (sim.steps - steps0) / max(self._elapsed(), 1e-9),
-                       cg_max=self.cg_max, warnings=self.warnings, resumed_from=self.resumed_from)
+        summ = self._summary(steps0)
         summ["last_checkpoint"] = last
         summ["signal"] = self.signal
         summ["resumed_with_changes"] = self.resume_changes
