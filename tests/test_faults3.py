@@ -30,13 +30,12 @@ UNSAFE = ["../../../../x", "/tmp/abs", "sub/dir", "..", ".hidden", "a,b", 'q"uot
           "trail ", "a\\b"]
 
 
-@pytest.mark.parametrize("where", ["name", "probe", "solid"])
-@pytest.mark.parametrize("bad", UNSAFE, ids=repr)
+# an empty scene or solid name is the default (the file's name; an unnamed solid): probes only
+@pytest.mark.parametrize("where, bad", [(w, b) for w in ("name", "probe", "solid") for b in UNSAFE
+                                        if b or w == "probe"], ids=repr)
 def test_names_that_become_files_are_safe_file_names(tmp_path, where, bad):
     """Item 1/2: a scene, probe or solid name that could leave its folder (/, .., absolute) or
     break a CSV row (comma, quote, newline) is refused naming the key; a safe one loads."""
-    if bad == "" and where != "probe":
-        pytest.skip("an empty scene or solid name is the default (the file's name; an unnamed solid)")
     raw = tomllib.loads(_scene_text(**{where: bad}))
     key = {"name": "name", "probe": r"probe\[0\].name", "solid": r"wall\[0\].name"}[where]
     with pytest.raises(SceneError, match=rf"x.toml: {key} = .*expected a name of letters, digits") as err:
