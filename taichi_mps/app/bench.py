@@ -29,10 +29,12 @@ from .. import backend
 from ..errors import UsageError
 from ..solver.methods import NAMES as METHODS
 from ..solver.settings import PRECONDITIONERS
-from ..solver.simulation import Simulation
+from ..solver.simulation import PHASES as STEP_PHASES, Simulation
 from .args import Parser, backend_args
 
-PHASES = ("grid", "explicit", "density_surface", "ppe_source", "cg", "pressure_gradient", "output")
+# the step's own phases (the simulation marks them; its last, "step", is the whole step), and
+# the host's output work, timed here
+PHASES = STEP_PHASES[:-1] + ("output",)
 
 
 @dataclass
