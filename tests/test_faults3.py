@@ -378,3 +378,92 @@ def test_a_polygon_that_crosses_itself_is_refused(tmp_path):
     assert _self_crossing(seg([[0.1, 0.0], [0.2, 0.0], [0.2, 0.1], [0.1, 0.1]])) is None
     assert _self_crossing(seg([[0, 0], [4, 0], [4, 4], [2, 1], [0, 4]])) is None        # concave
     assert _self_crossing(seg(bowtie)) == (0, 2)
+
+
+def _rendered_run(tmp_path):
+    """A tiny run with 50 snapshots, its frames and its video (the raster renderer)."""
+    text = TINY.replace("frame_interval = 0.0", "frame_interval = 0.002\nwidth = 320\nheight = 240") \
+        .replace("output_interval = 0.01", "output_interval = 0.01\nsnapshot_interval = 0.002")
+    (tmp_path / "r.toml").write_text(text)
+    out = tmp_path / "r"
+    r = cli(str(tmp_path / "r.toml"), "--out", str(out), "--renderer", "raster", "--quiet")
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+def _frames_and_video(out):
+    return {p.relative_to(out).as_posix(): p.read_bytes() for p in sorted(out.rglob("*"))
+            if p.is_file() and (p.parent.name == "frames" or p.name.startswith("video"))}
+
+
+def test_render_swaps_frames_and_video_in_together(tmp_path):
+    """Item 10: `render` with a failing encoder, and `render` stopped by SIGINT halfway through its
+    frames, keep the old frames and video byte for byte and leave no staging files; a render that
+    completes replaces both.  Also item 16: --camera on a 2D run is refused."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from helpers import ROOT
+
+    out = _rendered_run(tmp_path)
+    before = _frames_and_video(out)
+    assert "video.mp4" in before and sum(k.startswith("frames/") for k in before) > 40
+    broken = tmp_path / "ffmpeg"
+    broken.write_text("#!/bin/sh\necho 'encoder exploded' >&2\nexit 1\n")
+    broken.chmod(0o755)
+    r = cli("render", str(out), "--renderer", "raster", "--color-by", "speed",
+            env_extra={"IMAGEIO_FFMPEG_EXE": str(broken)})
+    assert r.returncode == 2 and "the video encoder failed" in r.stderr, r.stderr
+    assert _frames_and_video(out) == before
+    assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in out.iterdir()
+                                                           if ".new-" not in p.name and ".part" not in p.name)
+
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen([sys.executable, "-m", "taichi_mps", "render", str(out), "--renderer", "raster",
+                             "--color-by", "speed"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline:   # some of the new frames are written
+            staged = [d for d in out.iterdir() if d.name.startswith("frames.new-")]
+            if staged and len(list(staged[0].glob("frame_*.png"))) >= 5:
+                break
+            time.sleep(0.05)
+        else:
+            pytest.fail("render wrote no new frames")
+    finally:
+        proc.send_signal(signal.SIGINT)
+        err = proc.communicate(timeout=120)[1]
+    assert proc.returncode == 130, err
+    assert _frames_and_video(out) == before
+    assert not [p for p in out.iterdir() if ".new-" in p.name or ".part" in p.name]
+
+    r = cli("render", str(out), "--renderer", "raster", "--color-by", "speed")
+    assert r.returncode == 0, r.stderr
+    after = _frames_and_video(out)
+    assert after.keys() == before.keys() and after["video.mp4"] != before["video.mp4"]
+    assert not [p for p in out.iterdir() if ".new-" in p.name or ".old-" in p.name or ".part" in p.name]
+    r = cli("render", str(out), "--camera", "1,1,1,0,0,0")
+    assert r.returncode == 2 and "--camera" in r.stderr and "2D run" in r.stderr, r.stderr
+
+
+def test_a_run_whose_encoder_fails_keeps_its_frames_and_says_so(tmp_path):
+    """Item 10 (the run): a failing encoder at the end of a run is a warning naming the frames
+    and the `render` command that encodes them again, not an internal failure."""
+    broken = tmp_path / "ffmpeg"
+    broken.write_text("#!/bin/sh\nexit 1\n")
+    broken.chmod(0o755)
+    text = TINY.replace("frame_interval = 0.0", "frame_interval = 0.02\nwidth = 320\nheight = 240")
+    (tmp_path / "e.toml").write_text(text)
+    out = tmp_path / "e"
+    r = cli(str(tmp_path / "e.toml"), "--out", str(out), "--renderer", "raster", "--quiet",
+            env_extra={"IMAGEIO_FFMPEG_EXE": str(broken)})
+    assert r.returncode == 0, r.stderr
+    s = summary(out)
+    assert s["status"] == "completed_with_warnings"
+    assert any("the video encoder failed" in w and "render" in w for w in s["warnings"]), s["warnings"]
+    assert len(list((out / "frames").glob("frame_*.png"))) == s["frames"] > 0
+    assert not (out / "video.mp4").exists() and not list(out.glob("*.part*"))

@@ -8,9 +8,10 @@ from ..backend import ARCHS, PRECISIONS
 from ..errors import UsageError
 
 
-class Interrupted(Exception):
+class Interrupted(BaseException):
     """A stop signal before the run loop took over the signals (raised by the command line's
-    handler, :mod:`.cli`; the sweep stops its runs on it)."""
+    handler, :mod:`.cli`; the sweep stops its runs on it).  A BaseException, like
+    KeyboardInterrupt: no ``except Exception`` takes a stop for a failure."""
 
     def __init__(self, signum):
         super().__init__(signal.Signals(signum).name)

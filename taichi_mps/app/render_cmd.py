@@ -9,7 +9,7 @@ import sys
 import numpy as np
 
 from .. import backend
-from ..errors import RenderError
+from ..errors import RenderError, UsageError
 from ..io.probes_csv import CSVError
 from ..io.vtk import VTKError, read_pvd, read_vtp
 from ..render import RENDERERS, FrameRenderer, tank_boxes
@@ -60,12 +60,15 @@ def _snap_from_vtp(d, dim):
 
 def cmd_render(argv):
     p = Parser(prog="python -m taichi_mps render", description="Re-render a run from its snapshots.")
-    p.add_argument("run_dir")
-    p.add_argument("--color-by", choices=COLOR_FIELDS)
-    p.add_argument("--range", type=_range_arg, metavar="MIN,MAX")
-    p.add_argument("--camera", type=_camera_arg, metavar="PX,PY,PZ,LX,LY,LZ[,FOV]")
-    p.add_argument("--renderer", choices=RENDERERS, default="auto")
-    p.add_argument("--video", choices=("mp4", "gif", "none"), default=None)
+    p.add_argument("run_dir", help="a run's output folder (with particles/particles.pvd)")
+    p.add_argument("--color-by", choices=COLOR_FIELDS, help="particle colour (default the scene's render.color_by)")
+    p.add_argument("--range", type=_range_arg, metavar="MIN,MAX", help="colour-bar range (default automatic)")
+    p.add_argument("--camera", type=_camera_arg, metavar="PX,PY,PZ,LX,LY,LZ[,FOV]",
+                   help="3D only: camera position, look-at point and field of view in degrees")
+    p.add_argument("--renderer", choices=RENDERERS, default="auto",
+                   help="frame renderer (default: GGUI where Vulkan works, else raster)")
+    p.add_argument("--video", choices=("mp4", "gif", "none"), default=None,
+                   help="video format (default the scene's render.video)")
     backend_args(p)
     a = p.parse_args(argv)
     summ = os.path.join(a.run_dir, "summary.json")
@@ -77,6 +80,9 @@ def cmd_render(argv):
     except (ValueError, KeyError, TypeError) as exc:
         raise RenderError(f"{summ}: not a run summary ({type(exc).__name__}: {exc})") from None
     scene = scene_from_dict(config, summ)
+    if a.camera is not None and scene.particles.dim == 2:
+        raise UsageError(f"--camera: {a.run_dir} is a 2D run (its view is fitted to the particles); "
+                         f"--camera is for 3D runs")
     snaps = list(snapshots(a.run_dir))
     if not snaps:
         raise RenderError(f"{a.run_dir}: the snapshot series is empty")
@@ -87,29 +93,38 @@ def cmd_render(argv):
                        max(len(d["kind"]) for _, d in snaps), which=a.renderer, title=scene.name,
                        color_by=a.color_by, vrange=a.range, camera=a.camera,
                        video=a.video or scene.render.video, cutaway=tank_boxes(scene))
-    final = fr.frames_dir
-    fr.frames_dir = final + f".new-{os.getpid()}"
+    # new frames and video are made beside the old ones and swapped in together, only
+    # once both are complete: a stop or a failing encoder keeps the old pair
+    final, video = fr.frames_dir, fr.video_path()
+    tag = f".new-{os.getpid()}"
+    fr.frames_dir = final + tag
+    new_video = None if video is None else video + tag + os.path.splitext(video)[1]
     shutil.rmtree(fr.frames_dir, ignore_errors=True)
     try:
         for k, (t, d) in enumerate(snaps):
             fr.frame(_snap_from_vtp(d, scene.particles.dim), t, k)
+        out = fr.finish(new_video)
     except BaseException:
         shutil.rmtree(fr.frames_dir, ignore_errors=True)
+        if new_video and os.path.exists(new_video):
+            os.remove(new_video)
         raise
     old = final + f".old-{os.getpid()}"
     if os.path.isdir(final):
         os.replace(final, old)
     os.replace(fr.frames_dir, final)
+    if out:
+        os.replace(out, video)
+        out = video
     shutil.rmtree(old, ignore_errors=True)
     fr.frames_dir = final
-    out = fr.finish()
     print(f"{len(snaps)} frames ({fr.name}) in {fr.frames_dir}" + (f", video {out}" if out else ""), file=sys.stderr)
     return 0
 
 
 def cmd_plot(argv):
     p = Parser(prog="python -m taichi_mps plot", description="Plot a run's probes.")
-    p.add_argument("run_dir")
+    p.add_argument("run_dir", help="a run's output folder (with probes.csv)")
     a = p.parse_args(argv)
     try:
         files = plot_run(a.run_dir)

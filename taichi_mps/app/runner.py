@@ -15,6 +15,7 @@ import time as _time
 from .. import backend, options
 from ..errors import RunError
 from ..io.atomic import write_json
+from ..render.video import EncodeError
 from ..scene.build import build, estimate_bytes, grid_cells
 from ..scene.schema import Scene, scene_to_dict
 from ..solver.health import HealthPolicy, likely_fix
@@ -274,7 +275,14 @@ class Runner:
                 last = out.last_checkpoint
             elif self.status not in ("completed", "completed_with_warnings") or out.checkpoint_every > 0:
                 last = out.checkpoint(self._extra())
-            out.finish()
+            try:
+                out.finish()
+            except EncodeError as exc:
+                # the frames are kept: `render` makes the video again once the encoder works
+                self.warnings.append(f"{exc}; the frames are in {out.dir.join('frames')}, "
+                                     f"'python -m taichi_mps render {self.out}' encodes them again")
+                if self.status == "completed":
+                    self.status = "completed_with_warnings"
         except OSError as exc:
             self.status = "failed"
             self.reason = (self.reason + "; " if self.reason else "") + \

@@ -110,12 +110,16 @@ class FrameRenderer:
         self.count = index + 1
         return img
 
-    def finish(self):
+    def video_path(self):
+        return None if self.video == "none" else os.path.join(
+            self.out, "video." + ("gif" if self.video == "gif" else "mp4"))
+
+    def finish(self, path=None):
+        """Encode the frames to the video (at ``path``, default :meth:`video_path`)."""
         if self.video == "none":
             return None
         frames = _video.frame_files(self.frames_dir)
-        ext = "gif" if self.video == "gif" else "mp4"
-        return _video.encode(frames, os.path.join(self.out, f"video.{ext}"), fps=self.cfg.fps)
+        return _video.encode(frames, path or self.video_path(), fps=self.cfg.fps)
 
 
 def make_renderer(scene, out_dir, which, capacity):

@@ -4,6 +4,12 @@ import os
 import imageio.v2 as imageio
 import numpy as np
 
+from ..errors import RenderError
+
+
+class EncodeError(RenderError):
+    """The video encoder failed (a broken or missing ffmpeg, an unreadable frame)."""
+
 
 def write_png(path, img):
     os.makedirs(os.path.dirname(path), exist_ok=True)
@@ -23,7 +29,25 @@ def encode(frames, path, fps=30):
     if not frames:
         return None
     tmp = path + ".part" + os.path.splitext(path)[1]
-    if path.endswith(".gif"):
+    try:
+        try:
+            _encode(frames, tmp, fps)
+        except MemoryError:
+            raise
+        except Exception as exc:  # stops (KeyboardInterrupt, signals) are BaseExceptions
+            raise EncodeError(f"{path}: the video encoder failed ({type(exc).__name__}: "
+                              f"{str(exc).strip().splitlines()[-1] if str(exc).strip() else 'no message'})") from None
+    except BaseException:
+        # a failing encoder or a stop leaves no half-written video beside the old one
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise
+    os.replace(tmp, path)
+    return path
+
+
+def _encode(frames, tmp, fps):
+    if tmp.endswith(".gif"):
         with imageio.get_writer(tmp, mode="I", duration=1.0 / fps, loop=0) as w:
             for f in frames:
                 w.append_data(imageio.imread(f))
@@ -37,5 +61,3 @@ def encode(frames, path, fps=30):
                 if h % 2 or wd % 2:  # yuv420p needs even sides
                     img = np.pad(img, ((0, h % 2), (0, wd % 2), (0, 0)), mode="edge")
                 w.append_data(img)
-    os.replace(tmp, path)
-    return path
