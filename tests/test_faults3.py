@@ -467,3 +467,51 @@ def test_a_run_whose_encoder_fails_keeps_its_frames_and_says_so(tmp_path):
     assert any("the video encoder failed" in w and "render" in w for w in s["warnings"]), s["warnings"]
     assert len(list((out / "frames").glob("frame_*.png"))) == s["frames"] > 0
     assert not (out / "video.mp4").exists() and not list(out.glob("*.part*"))
+
+
+def test_a_full_disk_is_exit_3_and_resume_writes_what_failed(tmp_path, monkeypatch, f64, capsys):
+    """Item 12: a write that fails for a full disk (ENOSPC, injected into the snapshot writer at
+    the 12th snapshot) stops the run as ``failed``, exit 3, with summary.json's reason in the
+    terminal; the final checkpoint records the snapshot that was due, and the resume writes it:
+    the snapshot series and probes.csv are the uninterrupted run's."""
+    import errno
+
+    from taichi_mps.app import cli, outputs
+    from taichi_mps.io.probes_csv import read
+    from taichi_mps.io.vtk import read_pvd
+
+    text = TINY.replace("end_time = 0.1", "end_time = 0.06").replace(
+        "output_interval = 0.01", "output_interval = 0.01\nsnapshot_interval = 0.002")
+    (tmp_path / "s.toml").write_text(text)
+    args = [str(tmp_path / "s.toml"), "--no-render", "--quiet", "--precision", "f64", "--arch", "cpu"]
+    assert cli.main(args + ["--out", str(tmp_path / "ref")]) == 0
+    real, calls = outputs.write_vtp, []
+
+    def full_disk(path, *a, **k):
+        calls.append(path)
+        if len(calls) == 12:
+            raise OSError(errno.ENOSPC, "No space left on device", path)
+        return real(path, *a, **k)
+
+    def no_space(run_dir):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(outputs, "write_vtp", full_disk)
+    from taichi_mps.render import plots
+    monkeypatch.setattr(plots, "plot_run", no_space)   # the disk is still full for the plots
+    capsys.readouterr()
+    assert cli.main(args + ["--out", str(tmp_path / "run")]) == 3
+    err = capsys.readouterr().err
+    s = summary(tmp_path / "run")
+    assert s["status"] == "failed" and "No space left on device" in s["reason"] and s["exit_status"] == 3
+    assert f"The run failed: {s['reason']}." in err
+    assert s["last_checkpoint"] and "Traceback" not in err and "plots could not be written" in err
+    monkeypatch.setattr(outputs, "write_vtp", real)
+    assert cli.main(args + ["--out", str(tmp_path / "run"), "--resume", str(tmp_path / "run")]) == 0
+    times = lambda run: [round(t, 9) for t, _ in read_pvd(str(tmp_path / run / "particles" / "particles.pvd"))]
+    assert times("run") == times("ref") and len(times("ref")) == 31
+    ref, got = read(str(tmp_path / "ref" / "probes.csv")), read(str(tmp_path / "run" / "probes.csv"))
+    assert got["t"] == ref["t"]
+    # resumed from an unscheduled checkpoint (the failure's), the neighbour list is rebuilt
+    # there: the same trajectory to round-off
+    assert max(abs(a - b) for a, b in zip(got["E_kinetic"], ref["E_kinetic"])) < 1e-9

@@ -121,6 +121,10 @@ def _auto_plot(out, quiet):
     except PlotsUnavailable:
         if not quiet:
             print("note: pip install 'taichi_mps[plot]' to plot the probes automatically", file=sys.stderr)
+    except OSError as exc:
+        # the run's own outputs and its exit status stand; the plots can be made later
+        print(f"warning: the probe plots could not be written ({exc.strerror or exc}); "
+              f"'python -m taichi_mps plot {out}' makes them", file=sys.stderr)
 
 
 def _report(summary, out):

@@ -71,10 +71,16 @@ class Outputs:
         self.last_checkpoint = None   # the newest checkpoint written (or resumed from)
         self.snapshots = []
         self.frames = 0
+        # the outputs due at the current step that are not (yet) written: a write that failed
+        # (a full disk) is recorded in the final checkpoint and written first on resume
+        self.pending = []
+        self._redo = set()
 
     # ---- resume --------------------------------------------------------------------------
-    def restore(self, time, frames):
-        """Keep the rows and snapshots of the run being resumed up to ``time``."""
+    def restore(self, time, frames, pending=()):
+        """Keep the rows and snapshots of the run being resumed up to ``time``; ``pending``:
+        the outputs due at ``time`` that the run could not write (its checkpoint's list),
+        written again at the first :meth:`write_due` unless the files on disk hold them."""
         self.frames = frames
         old_csv = self.dir.join("probes.csv")
         if os.path.exists(old_csv):
@@ -96,6 +102,9 @@ class Outputs:
         if os.path.exists(pvd):
             self.snapshots = [(t, os.path.relpath(f, os.path.dirname(pvd)))
                               for t, f in read_pvd(pvd) if t <= time + 1e-12]
+        at = lambda ts: bool(ts) and abs(ts[-1] - time) <= 1e-12 * max(1.0, abs(time))
+        held = {"row": at(self.table.times()), "snapshot": at([t for t, _ in self.snapshots])}
+        self._redo = {w for w in pending if w in ("row", "snapshot", "frame") and not held.get(w, False)}
 
     # ---- schedules -----------------------------------------------------------------------
     def start(self):
@@ -113,18 +122,24 @@ class Outputs:
         counters for a checkpoint.  ``checkpoints``: False, or a callable asked after the row
         is written (and judged) whether a due checkpoint may hold this state."""
         t = self.sim.time
-        want = [self.out_s.due(t, dt), self.snap_s.due(t, dt), self.frame_s.due(t, dt),
+        redo, self._redo = self._redo, set()
+        want = [self.out_s.due(t, dt) or "row" in redo, self.snap_s.due(t, dt) or "snapshot" in redo,
+                (self.frame_s.due(t, dt) or "frame" in redo) and self.renderer is not None,
                 self.ckpt_s.due(t, dt) if checkpoints else False]
+        self.pending = [w for w, on in zip(("row", "snapshot", "frame"), want) if on]
         if not any(want):
             return
         snap = self.sim.to_numpy()
         if want[0]:
             self._row(snap)
             self.table.flush()
+            self.pending.remove("row")
         if want[1]:
             self._snapshot(snap)
+            self.pending.remove("snapshot")
         if want[2]:
             self._frame(snap)
+            self.pending.remove("frame")
         if want[3] and (not callable(checkpoints) or checkpoints()):
             self.checkpoint(extra())
 
@@ -200,7 +215,7 @@ class Outputs:
     def checkpoint(self, extra) -> str:
         sim = self.sim
         path = self.dir.join("checkpoints", f"checkpoint_{sim.steps:09d}.npz")
-        ckpt.save(path, sim.state_dict(), dict(extra, frames=self.frames))
+        ckpt.save(path, sim.state_dict(), dict(extra, frames=self.frames, pending=",".join(self.pending)))
         # a run resumed from here builds its neighbour list at these positions: so does this one
         sim.invalidate_neighbours()
         self.last_checkpoint = path

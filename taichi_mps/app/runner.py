@@ -140,7 +140,8 @@ class Runner:
                 self._warn("physics.gravity is zero: the energy-growth and speed checks ([health] energy, speed) "
                            "are off, since both scale with gravity (the releasable energy, sqrt(2 g H))")
             if data is not None:
-                self.outputs.restore(self.sim.time, int(data.get("frames", 0)))
+                pending = str(data.get("pending", "") or "")
+                self.outputs.restore(self.sim.time, int(data.get("frames", 0)), [w for w in pending.split(",") if w])
                 self.outputs.last_checkpoint = resume_file
         except BaseException:
             self.dir.rollback()

@@ -26,6 +26,9 @@ class ProbeTable:
     def extend_from(self, rows):
         self.rows.extend(rows)
 
+    def times(self):
+        return [r[0] for r in self.rows]
+
     def text(self) -> str:
         out = io.StringIO()
         w = csv.writer(out, lineterminator="\n")
