@@ -515,3 +515,70 @@ def test_a_full_disk_is_exit_3_and_resume_writes_what_failed(tmp_path, monkeypat
     # resumed from an unscheduled checkpoint (the failure's), the neighbour list is rebuilt
     # there: the same trajectory to round-off
     assert max(abs(a - b) for a, b in zip(got["E_kinetic"], ref["E_kinetic"])) < 1e-9
+
+
+class _FakeServer:
+    """A TCP server that accepts and then stays silent, or answers anything with HTTP."""
+
+    def __init__(self, mode):
+        import socket
+        import threading
+
+        self.srv = socket.socket()
+        self.srv.bind(("127.0.0.1", 0))
+        self.srv.listen()
+        self.address = f"tcp://127.0.0.1:{self.srv.getsockname()[1]}"
+        self.conns = []
+
+        def serve():
+            while True:
+                try:
+                    c, _ = self.srv.accept()
+                except OSError:
+                    return
+                self.conns.append(c)
+                if mode == "http":
+                    try:
+                        c.sendall(b"HTTP/1.1 200 OK\r\nContent-Length: 5\r\n\r\nhello" * 50)
+                    except OSError:
+                        pass
+
+        threading.Thread(target=serve, daemon=True).start()
+
+    def close(self):
+        for c in self.conns:
+            c.close()
+        self.srv.close()
+
+
+def test_a_bad_scheduler_is_exit_2_within_a_timeout_and_writes_nothing(tmp_path):
+    """Item 14: --scheduler notaurl, a server that is not Dask's, and one that accepts and never
+    answers are exit 2 (or UsageError) with a message naming the address, in bounded time, and
+    leave no sweep folder (item 16)."""
+    import time
+
+    pytest.importorskip("dask.distributed")
+    from taichi_mps.app.sweep import connect
+    from taichi_mps.errors import UsageError
+
+    (tmp_path / "s.toml").write_text(TINY)
+    vary = ["sweep", str(tmp_path / "s.toml"), "--vary", "numerics.dt=1e-3,2e-3"]
+    r = cli(*vary, "--scheduler", "notaurl", "--out", str(tmp_path / "a"))
+    assert r.returncode == 2 and "expected tcp://HOST:PORT" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert not (tmp_path / "a").exists()
+    http = _FakeServer("http")
+    try:
+        r = cli(*vary, "--scheduler", http.address, "--out", str(tmp_path / "b"), timeout=120)
+    finally:
+        http.close()
+    assert r.returncode == 2 and f"--scheduler {http.address}: cannot connect to a Dask scheduler" in r.stderr, \
+        r.stderr
+    assert not (tmp_path / "b").exists()
+    silent = _FakeServer("silent")
+    t0 = time.time()
+    try:
+        with pytest.raises(UsageError, match="cannot connect to a Dask scheduler .no answer within 6 s"):
+            connect(silent.address, timeout=1.0)
+    finally:
+        silent.close()
+    assert time.time() - t0 < 30

@@ -17,11 +17,13 @@ finished runs and resumes interrupted ones from their checkpoints.  Every combin
 checked (scene keys, values, particle count) before anything runs: a bad one fails the sweep
 with its combination named, exit 2.
 """
+import argparse
 import csv
 import io
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -331,7 +333,8 @@ def main(argv):
     p.add_argument("--jobs", type=int, default=None, help="runs at once on this machine (default cores / threads per run)")
     p.add_argument("--threads-per-run", type=int, default=None,
                    help="CPU threads of each run (default: cores / jobs, at least 1)")
-    p.add_argument("--scheduler", default=None, help="tcp://HOST:PORT of a Dask distributed scheduler")
+    p.add_argument("--scheduler", default=None, type=scheduler_address,
+                   help="tcp://HOST:PORT of a Dask distributed scheduler")
     p.add_argument("--out", default=None, help="sweep folder (default renders/sweep_<scene>)")
     p.add_argument("--resume", action="store_true", help="skip finished runs, resume interrupted ones")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a scene key for every run")
@@ -370,6 +373,8 @@ def main(argv):
     # so only an explicit --threads-per-run is passed on
     local = a.scheduler is None
     env = {"TI_CPU_MAX_NUM_THREADS": str(threads)} if a.arch == "cpu" and (local or a.threads_per_run) else {}
+    # the cluster is reached before anything is written: a failed connection leaves no folders
+    client = None if local else connect(a.scheduler)
     os.makedirs(out_dir, exist_ok=True)
     base_args = ["--arch", a.arch, "--precision", a.precision]
     for s in a.set:
@@ -387,7 +392,7 @@ def main(argv):
           file=sys.stderr, flush=True)
     t0 = time.time()
     results = [None] * len(work)
-    interrupted = _execute(work, results, jobs, a.scheduler)
+    interrupted = _execute(work, results, jobs, client)
     meta["wall_time_s"] = time.time() - t0
     rows = [row_of(r if r is not None else dict(w, record=_read_json(os.path.join(w["out"], "summary.json")),
                                                   exit_code=None), c, sc)
@@ -406,18 +411,53 @@ def main(argv):
     return 0 if all(r["status"] in ("completed", "completed_with_warnings") for r in rows) else 3
 
 
-def _execute(work, results, jobs, scheduler):
+_ADDRESS = re.compile(r"^(tcp|tls|ws|wss|ucx)://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):(\d{1,5})$")
+CONNECT_TIMEOUT_S = 20.0
+
+
+def scheduler_address(text):
+    """``--scheduler``: a Dask scheduler's address, PROTOCOL://HOST:PORT."""
+    m = _ADDRESS.match(text.strip())
+    if not m or not 0 < int(m.group(3)) < 65536:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected tcp://HOST:PORT, the address a Dask scheduler "
+                                         f"prints at its start (tls://, ws://, wss://, ucx:// also)")
+    return text.strip()
+
+
+def connect(address, timeout=CONNECT_TIMEOUT_S):
+    """A Dask ``Client`` of the scheduler at ``address``, or :class:`UsageError` within
+    ``timeout`` seconds: no scheduler, a server that is not one (or never answers)."""
+    try:
+        from dask.distributed import Client
+    except ImportError:
+        raise UsageError("--scheduler needs dask's distributed scheduler: pip install 'taichi_mps[sweep]'") from None
+    box = {}
+
+    def attempt():
+        try:
+            box["client"] = Client(address, timeout=f"{timeout:g}s")
+        except BaseException as exc:  # noqa: BLE001 - reported below; a non-Dask server's bytes can be anything
+            box["error"] = exc
+
+    # Client's own timeout covers the TCP connection, not a server that accepts and stays
+    # silent: the attempt runs in a daemon thread that is abandoned at the deadline
+    th = threading.Thread(target=attempt, name="dask-connect", daemon=True)
+    th.start()
+    th.join(timeout + 5.0)
+    if "client" in box:
+        return box["client"]
+    why = (f"no answer within {timeout + 5.0:g} s" if th.is_alive() else
+           f"{type(box['error']).__name__}: {str(box['error']).splitlines()[0][:200] if str(box['error']) else ''}")
+    raise UsageError(f"--scheduler {address}: cannot connect to a Dask scheduler ({why}); is a scheduler "
+                     f"('dask scheduler') running there and reachable?")
+
+
+def _execute(work, results, jobs, client):
     """Run the jobs (results filled in place); True if the sweep was interrupted."""
     _STOP.clear()
-    if scheduler:
-        try:
-            from dask.distributed import Client, as_completed
-        except ImportError:
-            raise UsageError("--scheduler needs dask's distributed scheduler: pip install 'taichi_mps[sweep]'")
-        try:
-            client = Client(scheduler, timeout="10s")
-        except (OSError, TimeoutError) as exc:
-            raise UsageError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+    if client is not None:
+        from dask.distributed import as_completed
+
         futures = {client.submit(run_one, w, pure=False): i for i, w in enumerate(work)}
         try:
             for fut in as_completed(futures):
