@@ -582,3 +582,49 @@ def test_a_bad_scheduler_is_exit_2_within_a_timeout_and_writes_nothing(tmp_path)
     finally:
         silent.close()
     assert time.time() - t0 < 30
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_a_self_overlapping_mesh_is_the_union_of_its_bodies(tmp_path, f64, dim):
+    """Item 8 (3D; 2D by its section): one watertight STL of two overlapping boxes carves the
+    fluid of their union -- none left in the overlap, where parity saw 'outside': the fluid
+    is the tank's less the sites inside either box; a file turned inside out gives the same."""
+    trimesh = pytest.importorskip("trimesh")
+    import numpy as np
+
+    from taichi_mps.scene.build import build_particles_owned
+    from taichi_mps.state import FLUID
+
+    l0 = 0.01
+    boxes = [([0.05, 0.0, 0.0], [0.15, 0.1, 0.12]), ([0.1, 0.0, 0.05], [0.22, 0.1, 0.16])]
+    parts = []
+    for lo, hi in boxes:
+        m = trimesh.creation.box(extents=np.subtract(hi, lo) + [0, 0.4 if dim == 2 else 0, 0])
+        m.apply_translation(np.add(lo, hi) / 2)
+        parts.append(m)
+    both = trimesh.util.concatenate(parts)
+    both.export(tmp_path / "two.stl")
+    inverted = both.copy()
+    inverted.invert()
+    inverted.export(tmp_path / "inv.stl")
+
+    keep = [0, 2] if dim == 2 else [0, 1, 2]
+
+    def scene(walls):
+        raw = {"particles": {"dim": dim, "l0": l0}, "domain": {"lo": [-0.1] * dim, "hi": [0.5] * dim},
+               "fluid": [{"lo": [0.0] * dim, "hi": [[0.3, 0.1, 0.2][k] for k in keep]}],
+               "wall": [{"type": "tank", "lo": [0.0] * dim, "hi": [[0.3, 0.1, 0.3][k] for k in keep]}] + walls}
+        return scene_from_dict(raw, str(tmp_path / "s.toml"))
+
+    sec = {"section_axis": "y", "section_at": 0.05} if dim == 2 else {}
+    empty = build_particles_owned(scene([]))
+    xf = empty[0][empty[1] == FLUID]
+    union = np.zeros(len(xf), bool)
+    for lo, hi in boxes:
+        union |= np.all((xf > np.take(lo, keep)) & (xf < np.take(hi, keep)), axis=1)
+    lo2, hi2 = np.take(boxes[1][0], keep), np.take(boxes[0][1], keep)
+    assert np.all((xf > lo2) & (xf < hi2), axis=1).sum() > 10    # sites in the overlap
+    xf = xf[~union]
+    for name in ("two.stl", "inv.stl"):
+        got = build_particles_owned(scene([dict({"type": "mesh", "file": name}, **sec)]))
+        assert np.array_equal(got[0][got[1] == FLUID], xf), name

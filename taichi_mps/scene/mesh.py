@@ -5,13 +5,20 @@ file, read and checked by trimesh), segments in 2D (a polygon, or the section of
 by an axis plane).  Lattice sampling (inside, and the distance to the surface) runs in
 kernels, :mod:`.sampler`; here, vectorised numpy on candidate pairs found by binning:
 
-* :meth:`Shape.inside` -- parity of the crossings of a vertical ray (the last axis) with
-  the surface: a point is inside a closed surface iff a ray from it crosses it an odd
-  number of times.  The ray's horizontal position is nudged by 1e-7 of the bin size along
-  an irrational direction so that it never passes exactly through an edge or a vertex (a
-  lattice column through the diagonal of a box face would otherwise count twice).  It is
-  exact for any watertight surface and costs O(points + crossings) after binning, which is
-  why it is used instead of trimesh's ``contains`` (that one needs the optional rtree or
+* :meth:`Shape.inside` -- the winding number of the surface round the point, counted on a
+  vertical ray (the last axis): each crossing above the point adds the sign of the surface's
+  outward normal along the ray (+1 leaving a solid, -1 entering one).  A point is inside iff
+  the sum is positive: for one closed surface that is the parity rule (an odd number of
+  crossings above), and where closed shells overlap (two cubes in one file, a self-overlapping
+  watertight mesh) the point is inside their union -- parity would count an overlap as
+  outside; a cavity is a shell facing into itself (-1 inside it).  Surfaces are oriented
+  outward when loaded (triangles counter-clockwise seen from outside: each body wound
+  consistently by trimesh, a whole surface of negative volume turned; polygons
+  counter-clockwise; a mesh section by the normals of the cut faces).  The ray's horizontal position is nudged by 1e-7 of the bin
+  size along an irrational direction so that it never passes exactly through an edge or a
+  vertex (a lattice column through the diagonal of a box face would otherwise count twice).
+  It is exact for any watertight surface and costs O(points + crossings) after binning, which
+  is why it is used instead of trimesh's ``contains`` (that one needs the optional rtree or
   embree packages and casts one ray per point).  It carves fluid blocks (points anywhere).
 """
 import math
@@ -33,9 +40,21 @@ class Shape:
     def __init__(self, simplices, label=""):
         self.s = np.asarray(simplices, np.float64)
         self.dim = self.s.shape[-1]
+        if self.signed_measure() < 0.0:
+            # turned inside out as a whole (clockwise, inward normals): the winding number
+            # counts on outward normals
+            self.s = self.s[:, ::-1].copy()
         self.label = label
         self.lo = self.s.reshape(-1, self.dim).min(0)
         self.hi = self.s.reshape(-1, self.dim).max(0)
+
+    def signed_measure(self):
+        """Enclosed area (2D) or volume (3D) by the divergence theorem: positive when the
+        simplices are oriented outward."""
+        if self.dim == 2:
+            a, b = self.s[:, 0], self.s[:, 1]
+            return 0.5 * float(np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]))
+        return float(np.sum(np.linalg.det(self.s))) / 6.0
 
     # ---- inside / outside --------------------------------------------------------------
     def inside(self, points, cell):
@@ -54,24 +73,28 @@ class Shape:
         inv = inv.reshape(-1)
         cols = pts[first, :-1]
         q = cols + _NUDGE[: self.dim - 1] * cell
-        col, z = self._crossings(q, cell)
+        col, z, sign = self._crossings(q, cell)
         if not len(col):
             return out
-        # crossings sorted by (column, height); a point is inside iff an odd number lie above it
+        # crossings sorted by (column, height); a point's winding number is the sum of the
+        # signs of the crossings above it
         zlo = min(float(self.lo[-1]), float(pts[:, -1].min())) - cell
         scale = 0.5 / (max(float(self.hi[-1]), float(pts[:, -1].max())) - zlo + cell)
         key = col + (z - zlo) * scale
-        key.sort()
+        order = np.argsort(key, kind="stable")
+        key = key[order]
+        total = np.concatenate([[0], np.cumsum(sign[order])])
         end = np.searchsorted(key, np.arange(len(cols)) + 1.0)
-        above = end[inv] - np.searchsorted(key, inv + (pts[:, -1] - zlo) * scale, side="right")
-        return (above % 2) == 1
+        here = np.searchsorted(key, inv + (pts[:, -1] - zlo) * scale, side="right")
+        return (total[end[inv]] - total[here]) > 0
 
     def _crossings(self, q, cell):
-        """(column index, height) of every crossing of the vertical lines at ``q`` (C, d-1)."""
+        """(column index, height, sign of the outward normal's last component) of every
+        crossing of the vertical lines at ``q`` (C, d-1)."""
         d = self.dim
         h = self.s[:, :, :-1]                  # projections (S, d, d-1)
         blo, bhi = h.min(1), h.max(1)
-        cols_out, z_out = [], []
+        cols_out, z_out, sign_out = [], [], []
         for sidx, cidx in _pairs(blo, bhi, q, cell):
             pq = q[cidx]
             tri = self.s[sidx]
@@ -82,6 +105,8 @@ class Shape:
                 t = np.where(ok, (pq[:, 0] - a[:, 0]) / np.where(ok, dx, 1.0), -1.0)
                 hit = ok & (t >= 0.0) & (t < 1.0)
                 zc = a[:, 1] + t * (b[:, 1] - a[:, 1])
+                # a counter-clockwise edge a -> b has the outward normal (dy, -dx)
+                sg = -np.sign(dx)
             else:
                 a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
                 area = _cross2(b[:, :2] - a[:, :2], c[:, :2] - a[:, :2])
@@ -92,11 +117,15 @@ class Shape:
                 w2 = 1.0 - w0 - w1
                 hit = ok & (w0 > 0.0) & (w1 > 0.0) & (w2 > 0.0)
                 zc = w0 * a[:, 2] + w1 * b[:, 2] + w2 * c[:, 2]
+                # counter-clockwise seen from outside: the normal's z has the sign of the
+                # projected area
+                sg = np.sign(area)
             cols_out.append(cidx[hit])
             z_out.append(zc[hit])
+            sign_out.append(sg[hit].astype(np.int64))
         if not cols_out:
-            return np.zeros(0, np.int64), np.zeros(0)
-        return np.concatenate(cols_out), np.concatenate(z_out)
+            return np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int64)
+        return np.concatenate(cols_out), np.concatenate(z_out), np.concatenate(sign_out)
 
 def _cross2(u, v):
     return u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
@@ -187,6 +216,10 @@ def load_mesh_file(path, where):
         open_edges = len(grouping.group_rows(mesh.edges_sorted, require_count=1))
         raise SceneError(f"{where}: {path!r} is not watertight ({open_edges} open edges, "
                          f"{len(mesh.faces)} triangles): the solid's inside is undefined; close the mesh")
+    # each body's triangles wound consistently (the winding number, Shape.inside, counts on
+    # it), the whole file turned outward if inside out; not body by body: a body facing
+    # into itself is a cavity (a container given as one mesh)
+    mesh.fix_normals(multibody=False)
     return mesh
 
 
@@ -213,7 +246,7 @@ def shape_of(item, dim, scene_dir, where):
             i, j = crossing
             raise SceneError(f"{where}: the polygon crosses itself (edge {i}: {seg[i].tolist()} and edge {j}: "
                              f"{seg[j].tolist()}); give its vertices in order round its outline")
-        return Shape(seg, where)
+        return Shape(seg, where)   # a clockwise outline is turned there
     mesh = load_mesh_file(os.path.join(scene_dir, item.file), where)
     rot = item.rotate or [0.0, 0.0, 0.0]
     if len(rot) != 3:
@@ -234,13 +267,19 @@ def shape_of(item, dim, scene_dir, where):
     origin = np.zeros(3)
     origin[a] = item.section_at
     moved = trimesh.Trimesh(v, mesh.faces, process=False)
-    seg = trimesh.intersections.mesh_plane(moved, normal, origin)
+    seg, faces = trimesh.intersections.mesh_plane(moved, normal, origin, return_faces=True)
     if not len(seg):
         raise SceneError(f"{where}: the plane {item.section_axis} = {item.section_at} misses the mesh "
                          f"(it spans {item.section_axis} = {v[:, a].min():.6g}..{v[:, a].max():.6g})")
     keep = [k for k in range(3) if k != a]
     seg2 = seg[:, :, keep] + np.asarray(item.translate or [0.0, 0.0])
+    # each segment turned so that its outward normal (dy, -dx) follows its face's normal
+    n2 = moved.face_normals[faces][:, keep]
+    d = seg2[:, 1] - seg2[:, 0]
+    flip = d[:, 1] * n2[:, 0] - d[:, 0] * n2[:, 1] < 0.0
+    seg2[flip] = seg2[flip, ::-1]
     return Shape(seg2, where)
+
 
 
 def _self_crossing(seg):

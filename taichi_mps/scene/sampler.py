@@ -3,10 +3,11 @@
 Over the lattice sites origin + (k + 1/2) l0 of the shape's bounding box (grown by
 ``reach``), two kernels, one thread per simplex:
 
-* parity -- for each lattice column whose (nudged, see :mod:`.mesh`) vertical line passes
+* winding -- for each lattice column whose (nudged, see :mod:`.mesh`) vertical line passes
   through the simplex's projection, the crossing height z_c; every site of the column below
-  z_c flips its parity.  A site is inside the closed surface iff its parity is odd (an odd
-  number of crossings above it).
+  z_c adds the sign of the simplex's outward normal along the line.  A site is inside iff its
+  winding number is positive (:meth:`.mesh.Shape.inside`: the parity rule for one closed
+  surface, the union where closed shells overlap).
 * distance -- for each site in the simplex's box grown by ``reach``, the distance to the
   closest point of the simplex (triangle: Ericson, *Real-Time Collision Detection* §5.1.5;
   segment: clamped projection), kept as an atomic minimum per site.
@@ -92,8 +93,8 @@ class LatticeSampler(backend.FieldOwner):
         self.verts = ti.Vector.field(d, float)
         fb.dense(ti.ij, (self.n_simplex, d)).place(self.verts)
         self.dist = ti.field(float)
-        self.parity = ti.field(ti.i32)
-        fb.dense(ti.ijk if d == 3 else ti.ij, tuple(int(v) for v in self.n)).place(self.dist, self.parity)
+        self.winding = ti.field(ti.i32)
+        fb.dense(ti.ijk if d == 3 else ti.ij, tuple(int(v) for v in self.n)).place(self.dist, self.winding)
         self._close_fields()
         self.verts.from_numpy(shape.s.astype(backend.np_real()))
         self._run(ti.Vector(self.base.tolist()), ti.Vector([int(v) for v in self.n]),
@@ -101,12 +102,12 @@ class LatticeSampler(backend.FieldOwner):
 
     def _run(self, base, n, nudge):
         self.dist.fill(self.reach)
-        self.parity.fill(0)
-        self._parity(base, n, nudge, self.l0)
+        self.winding.fill(0)
+        self._winding(base, n, nudge, self.l0)
         self._distance(base, n, self.l0, self.reach)
 
     @ti.kernel
-    def _parity(self, base: ti.template(), n: ti.template(), nudge: ti.template(), l0: float):
+    def _winding(self, base: ti.template(), n: ti.template(), nudge: ti.template(), l0: float):
         d = ti.static(self.dim)
         for s in range(self.n_simplex):
             if ti.static(d == 2):
@@ -115,6 +116,8 @@ class LatticeSampler(backend.FieldOwner):
                 i0 = ti.max(int(ti.ceil((ti.min(a[0], b[0]) - nudge[0] - base[0]) / l0)), 0)
                 i1 = ti.min(int(ti.floor((ti.max(a[0], b[0]) - nudge[0] - base[0]) / l0)), n[0] - 1)
                 dx = b[0] - a[0]
+                # a counter-clockwise edge a -> b has the outward normal (dy, -dx)
+                sg = -1 if dx > 0.0 else 1
                 if dx != 0.0:
                     for i in range(i0, i1 + 1):
                         qx = base[0] + i * l0 + nudge[0]
@@ -123,12 +126,14 @@ class LatticeSampler(backend.FieldOwner):
                             zc = a[1] + t * (b[1] - a[1])
                             top = ti.min(int(ti.ceil((zc - base[1]) / l0)), n[1])
                             for k in range(0, top):
-                                ti.atomic_xor(self.parity[i, k], 1)
+                                ti.atomic_add(self.winding[i, k], sg)
             else:
                 a = self.verts[s, 0]
                 b = self.verts[s, 1]
                 c = self.verts[s, 2]
                 area = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+                # counter-clockwise seen from outside: the normal's z has the sign of the area
+                sg = 1 if area > 0.0 else -1
                 if area != 0.0:
                     x0 = ti.min(a[0], b[0], c[0]) - nudge[0] - base[0]
                     x1 = ti.max(a[0], b[0], c[0]) - nudge[0] - base[0]
@@ -148,7 +153,7 @@ class LatticeSampler(backend.FieldOwner):
                             zc = w0 * a[2] + w1 * b[2] + w2 * c[2]
                             top = ti.min(int(ti.ceil((zc - base[2]) / l0)), n[2])
                             for k in range(0, top):
-                                ti.atomic_xor(self.parity[i, j, k], 1)
+                                ti.atomic_add(self.winding[i, j, k], sg)
 
     @ti.kernel
     def _distance(self, base: ti.template(), n: ti.template(), l0: float, reach: float):
@@ -188,7 +193,7 @@ def sample(shape, origin, l0, reach, skin_only=False):
     only; the fields are freed before returning."""
     s = LatticeSampler(shape, origin, l0, reach)
     try:
-        inside = (s.parity.to_numpy() & 1) == 1
+        inside = s.winding.to_numpy() > 0
         dist = s.dist.to_numpy()
         if skin_only:
             inside &= dist < reach
