@@ -209,6 +209,24 @@ def eps() -> float:
     return float(np.finfo(np_real()).eps)
 
 
+def available_memory():
+    """Bytes of host memory available now (None where unknown, or on a CUDA device, whose
+    own allocator reports a failure)."""
+    if _current is not None and _current.get("device_arch") == "cuda":
+        return None
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
 class FieldOwner:
     """Owns one ``ti.FieldsBuilder`` tree and destroys it when released.
 

@@ -628,3 +628,109 @@ def test_a_self_overlapping_mesh_is_the_union_of_its_bodies(tmp_path, f64, dim):
     for name in ("two.stl", "inv.stl"):
         got = build_particles_owned(scene([dict({"type": "mesh", "file": name}, **sec)]))
         assert np.array_equal(got[0][got[1] == FLUID], xf), name
+
+
+def test_more_messages_say_what_is_wrong(tmp_path):
+    """Item 16 (the rest) and item 15 (mesh scale): each bad input is exit 2 with a message
+    naming what is wrong -- a --set value names the --set, not the file; a garbage STL and a
+    NaN vertex say so; a mesh in the wrong units names its span and scale; an --out the file
+    system cannot hold leaves no folder; bench --json fails before the benchmark; a density
+    that overflows the pressure solve is not "raise cg_max_iter"."""
+    import os
+    import time
+
+    (tmp_path / "s.toml").write_text(TINY)
+    r = cli(str(tmp_path / "s.toml"), "--set", "physics.rho=-1", "--no-render")
+    assert r.returncode == 2 and r.stderr.startswith("error: --set physics.rho=-1 (on "), r.stderr
+    r = cli(str(tmp_path / "s.toml"), "--set", "physics.nope=1", "--no-render")
+    assert r.returncode == 2 and "--set physics.nope=1 (on" in r.stderr and "unknown key" in r.stderr, r.stderr
+    r = cli(str(tmp_path / "s.toml"), "--set", "particles.dim=true", "--no-render")
+    assert r.returncode == 2 and "--set particles.dim=true" in r.stderr and "True" not in r.stderr, r.stderr
+
+    box = ('[[wall]]\ntype = "mesh"\nfile = "{f}"\n{extra}\n')
+    base3 = TINY.replace("dim = 2", "dim = 3").replace("lo = [-0.5, -0.5]", "lo = [-0.5, -0.5, -0.5]") \
+        .replace("hi = [0.8, 1.5]", "hi = [0.8, 0.8, 1.5]").replace("lo = [0.0, 0.0]", "lo = [0.0, 0.0, 0.0]") \
+        .replace("hi = [0.3, 0.3]", "hi = [0.3, 0.3, 0.3]").replace("hi = [0.3, 0.4]", "hi = [0.3, 0.3, 0.4]")
+    (tmp_path / "garbage.stl").write_bytes(os.urandom(3000))
+    (tmp_path / "nan.stl").write_text("solid x\nfacet normal 0 0 1\nouter loop\nvertex nan 0 0\nvertex 1 0 0\n"
+                                      "vertex 0 1 0\nendloop\nendfacet\nendsolid\n")
+    trimesh = pytest.importorskip("trimesh")
+    m = trimesh.creation.box(extents=[0.1, 0.1, 0.1])
+    m.apply_translation([0.15, 0.15, 0.05])
+    m.export(tmp_path / "block.stl")
+    for f, extra, expect in (("garbage.stl", "", "neither a binary STL"),
+                             ("nan.stl", "", "vertices with non-finite coordinates (e.g. vertex 0: [nan"),
+                             ("block.stl", "scale = 1e6", "beyond the domain")):
+        (tmp_path / "m.toml").write_text(base3 + box.format(f=f, extra=extra))
+        r = cli(str(tmp_path / "m.toml"), "--no-render", "--out", str(tmp_path / "mo"))
+        assert r.returncode == 2 and expect in r.stderr and "charset" not in r.stderr, (f, r.stderr)
+    long = "/".join(["d" * 200] * 21)
+    r = cli(str(tmp_path / "s.toml"), "--no-render", "--out", str(tmp_path / "lo" / long))
+    assert r.returncode == 2 and "bytes long" in r.stderr and not (tmp_path / "lo").exists(), r.stderr
+    r = cli(str(tmp_path / "s.toml"), "--no-render", "--out", str(tmp_path / "l2" / ("x" * 300)))
+    assert r.returncode == 2 and "over the 255" in r.stderr and not (tmp_path / "l2").exists(), r.stderr
+    t0 = time.time()
+    r = cli("bench", "--json", str(tmp_path / "no" / "such" / "b.json"))
+    assert r.returncode == 2 and "--json" in r.stderr and "does not exist" in r.stderr, r.stderr
+    assert time.time() - t0 < 60
+    r = cli(str(tmp_path / "s.toml"), "--set", "physics.rho=1e308", "--no-render", "--out", str(tmp_path / "rho"))
+    assert r.returncode == 3 and "the pressure solve overflowed" in r.stderr and "cg_max_iter" not in r.stderr
+    assert "physics.rho" in r.stderr
+
+
+def test_thin_wall_numbers_and_colour_bar_ticks():
+    """Item 16: two figures a message compares are printed apart (0.0999 vs 0.1, never 0.1 and
+    0.1); item 17: the colour bar has round, evenly spaced ticks inside its range."""
+    from taichi_mps.render.annotate import nice_ticks
+    from taichi_mps.scene.build import _distinct
+
+    assert _distinct(0.0999, 0.1) == ("0.0999", "0.1")
+    assert _distinct(0.09999, 0.1) == ("0.09999", "0.1")
+    assert _distinct(0.12, 0.5) == ("0.12", "0.5")
+    for lo, hi in [(0.0, 1.0), (0.0, 2943.2), (-0.37, 12.1), (1e-6, 3e-6), (101325.0, 101400.0), (0.0, 0.73)]:
+        t = nice_ticks(lo, hi)
+        assert 3 <= len(t) <= 6 and lo - 1e-12 <= t[0] and t[-1] <= hi + 1e-9 * abs(hi)
+        steps = {round(b - a, 12) for a, b in zip(t, t[1:])}
+        assert len(steps) == 1
+        step = steps.pop()
+        mant = step / 10 ** math.floor(math.log10(step))
+        assert min(abs(mant - m) for m in (1, 2, 5)) < 1e-6, (lo, hi, t)
+
+
+def test_a_resume_clears_what_a_killed_writer_left(tmp_path):
+    """Item 16: the hidden temporaries of an atomic write (.NAME.XXXX.tmp) and of a frame
+    (.frame_NNNNN.png.tmp.png) that a SIGKILL left are removed when the folder is next
+    prepared; a stale frame temporary is never taken for a frame."""
+    from taichi_mps.render.video import frame_files
+
+    (tmp_path / "s.toml").write_text(TINY.replace("output_interval = 0.01",
+                                                  "output_interval = 0.01\ncheckpoint_interval = 0.05"))
+    out = tmp_path / "o"
+    assert cli(str(tmp_path / "s.toml"), "--out", str(out), "--no-render", "--quiet").returncode == 0
+    stale = [out / ".probes.csv.abc123.tmp", out / "checkpoints" / ".checkpoint_000000025.npz.x1y2.tmp",
+             out / "frames" / ".frame_00003.png.tmp.png"]
+    (out / "frames").mkdir()
+    for p in stale:
+        p.write_bytes(b"half")
+    assert frame_files(str(out / "frames")) == []
+    r = cli(str(tmp_path / "s.toml"), "--out", str(out), "--no-render", "--quiet", "--resume", str(out))
+    assert r.returncode == 0, r.stderr
+    assert not [p for p in stale if p.exists()]
+
+
+def test_sweep_takes_the_run_options(tmp_path):
+    """Item 17: sweep accepts --no-render and --quiet like a run; --render gives each run its
+    frames and video."""
+    (tmp_path / "s.toml").write_text(TINY.replace("end_time = 0.1", "end_time = 0.02")
+                                     .replace("frame_interval = 0.0", "frame_interval = 0.01\nwidth = 320\nheight = 240"))
+    r = cli("sweep", str(tmp_path / "s.toml"), "--vary", "numerics.dt=1e-3,2e-3", "--out", str(tmp_path / "a"),
+            "--no-render", "--quiet", "--jobs", "2")
+    assert r.returncode == 0, r.stderr
+    assert "runs of" not in r.stderr and "sweep.csv" in r.stderr
+    assert not list((tmp_path / "a").glob("*/frames"))
+    r = cli("sweep", str(tmp_path / "s.toml"), "--vary", "numerics.dt=2e-3", "--out", str(tmp_path / "b"),
+            "--render")
+    assert r.returncode == 0, r.stderr
+    assert list((tmp_path / "b").glob("*/frames/frame_00000.png")) and list((tmp_path / "b").glob("*/video.mp4"))
+    r = cli("sweep", str(tmp_path / "s.toml"), "--vary", "numerics.dt=2e-3", "--render", "--no-render")
+    assert r.returncode == 2 and "--render and --no-render" in r.stderr

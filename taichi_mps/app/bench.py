@@ -171,6 +171,24 @@ def machine() -> dict:
             "precision": cur["precision"], "taichi": cur["taichi_version"], "python": platform.python_version()}
 
 
+def _check_writable(path):
+    """Refuse a --json file that cannot be written before the benchmark runs, not after."""
+    import tempfile
+
+    folder = os.path.dirname(os.path.abspath(path))
+    if os.path.isdir(path):
+        raise UsageError(f"--json {path}: is a folder; give a file name")
+    if not os.path.isdir(folder):
+        raise UsageError(f"--json {path}: the folder {folder} does not exist")
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        raise UsageError(f"--json {path}: cannot write in {folder}: {exc.strerror or exc}") from None
+    if os.path.exists(path) and not os.access(path, os.W_OK):
+        raise UsageError(f"--json {path}: the file is not writable")
+
+
 def main(argv):
     p = Parser(prog="python -m taichi_mps bench", description="Benchmark table.")
     backend_args(p)
@@ -191,6 +209,8 @@ def main(argv):
     a = p.parse_args(argv)
     if a.check is not None and not a.check > 0:
         p.error(f"--check {a.check}: expected a positive end time [s]")
+    if a.json:
+        _check_writable(a.json)
     cases = select(a.case, a.method or ["default", "classical"])
     backend.init(arch=a.arch, precision=a.precision)
     results = []

@@ -41,9 +41,11 @@ class RunDir:
         return [f for f in OUTPUTS + FOLDERS if os.path.exists(self.join(f))]
 
     def check(self, overwrite: bool, resuming: bool):
-        """Refuse to mix two runs in one folder (nothing is touched)."""
+        """Refuse to mix two runs in one folder, or a folder that cannot be made (nothing is
+        touched)."""
         if os.path.exists(self.path) and not os.path.isdir(self.path):
             raise RunError(f"--out {self.path}: exists and is not a folder")
+        check_folder_name(self.path, "--out")
         existing = self.existing()
         if existing and not resuming and not overwrite:
             raise RunError(f"{self.path} already holds a run ({', '.join(existing)}); pass "
@@ -51,6 +53,7 @@ class RunDir:
 
     def prepare(self, overwrite: bool, resuming: bool):
         self.check(overwrite, resuming)
+        made = _first_missing(self.path)
         try:
             os.makedirs(self.path, exist_ok=True)
             existing = self.existing()
@@ -63,10 +66,29 @@ class RunDir:
             with open(probe, "w"):
                 pass
             os.unlink(probe)
+            self._remove_stale_temporaries()
         except OSError as exc:
             self.rollback()
+            remove_empty_folders(made, self.path)
             raise RunError(f"--out {self.path}: cannot write the output folder: "
                            f"{exc.strerror or exc}") from None
+
+    def _remove_stale_temporaries(self):
+        """The half-written temporaries of a run killed outright (SIGKILL) during an atomic
+        write (``.NAME.XXXX.tmp``, ``.frame_NNNNN.png.tmp.png``): one run writes a folder at a
+        time, so at this point none is in use."""
+        for folder in [self.path] + [self.join(f) for f in FOLDERS]:
+            try:
+                names = os.listdir(folder)
+            except OSError:
+                continue
+            for name in names:
+                if name.startswith(".") and (name.endswith(".tmp") or name.endswith(".tmp.png")) \
+                        or name.startswith(".write-test-"):
+                    try:
+                        os.unlink(os.path.join(folder, name))
+                    except OSError:
+                        pass
 
     def commit(self):
         """The new run has ended with its summary: the old one goes."""
@@ -87,6 +109,52 @@ class RunDir:
             os.replace(os.path.join(self.aside, f), dst)
         os.rmdir(self.aside)
         self.aside = None
+
+
+def check_folder_name(path: str, what: str):
+    """Refuse a folder path the file system cannot hold (a name over its NAME_MAX bytes, the
+    whole over PATH_MAX) before any part of it is made."""
+    full = os.path.abspath(path)
+    anchor = full
+    while not os.path.exists(anchor):
+        anchor = os.path.dirname(anchor)
+    try:
+        name_max, path_max = os.pathconf(anchor, "PC_NAME_MAX"), os.pathconf(anchor, "PC_PATH_MAX")
+    except (OSError, ValueError):
+        name_max, path_max = 255, 4096
+    long = [p for p in full.split(os.sep) if len(os.fsencode(p)) > name_max]
+    if long:
+        raise RunError(f"{what} {_short(path)}: the name {long[0][:40]!r}... is {len(os.fsencode(long[0]))} bytes long, "
+                       f"over the {name_max} a file name may have here")
+    if len(os.fsencode(full)) + 64 > path_max:   # room for the run's own files inside it
+        raise RunError(f"{what} {_short(path)}: the path is {len(os.fsencode(full))} bytes long; the run's files "
+                       f"inside it would pass the {path_max} a path may have here")
+
+
+def _short(path, most=120):
+    return path if len(path) <= most else f"{path[:60]}...{path[-40:]}"
+
+
+def _first_missing(path):
+    """The topmost folder of ``path`` that does not exist yet (None if it all does)."""
+    full, missing = os.path.abspath(path), None
+    while not os.path.exists(full):
+        missing, full = full, os.path.dirname(full)
+    return missing
+
+
+def remove_empty_folders(top, path):
+    """Remove the folders made for ``path`` from ``top`` (see :func:`_first_missing`) down,
+    as far as they are empty."""
+    if top is None:
+        return
+    full = os.path.abspath(path)
+    while len(full) >= len(top):
+        try:
+            os.rmdir(full)
+        except OSError:
+            return
+        full = os.path.dirname(full)
 
 
 def find_resume(resume: str, warn=None):

@@ -6,6 +6,7 @@ write a checkpoint; a run is resumed only from a checkpoint whose fingerprint ma
 """
 import dataclasses
 import json
+import math
 import os
 import signal
 import sys
@@ -16,9 +17,10 @@ from .. import backend, options
 from ..errors import RunError
 from ..io.atomic import write_json
 from ..render.video import EncodeError
-from ..scene.build import build, estimate_bytes, grid_cells
+from ..scene.build import build, grid_shape
 from ..scene.schema import Scene, scene_to_dict
 from ..solver.health import HealthPolicy, likely_fix
+from ..solver.memory import MemoryShort, estimate_bytes
 from ..solver.simulation import Simulation
 from ..solver.stepping import TimeStepper
 from ..state import FLUID, Kind
@@ -241,6 +243,13 @@ class Runner:
                         self.status = "diverged"
                         self.reason = self._row_stop
                         break
+            except MemoryShort as exc:
+                # refused in the middle of a step: no checkpoint holds this state, the last
+                # good one is the newest before it
+                self._state_failed = True
+                self.status = "failed"
+                self.reason = (f"{exc} (step {sim.steps}, t = {sim.time:.6g} s); --resume from the last checkpoint "
+                               f"continues on a machine with more memory")
             except OSError as exc:
                 self.status = "failed"
                 self.reason = (f"cannot write the outputs in {self.out} at step {sim.steps} (t = {sim.time:.6g} s): "
@@ -320,9 +329,13 @@ def run_quiet(scene, out_dir):
 
 
 def check_memory(scene, n, params):
-    """Refuse a scene whose particles and neighbour grid will not fit in memory."""
-    cells = grid_cells(scene, params)
-    need = estimate_bytes(n, scene.particles.dim, params.pair_weights, backend.current()["precision"], cells)
+    """Refuse a scene whose particles, neighbour list, grid and preconditioner will not fit
+    in memory (:func:`taichi_mps.solver.memory.estimate_bytes`)."""
+    shape = grid_shape(scene, params)
+    cells = math.prod(shape)
+    cur = backend.current()
+    pre = params.resolved_preconditioner(cur["device_arch"], n)
+    need = estimate_bytes(n, scene.particles.dim, params, cur["precision"], shape, pre)
     avail = available_memory()
     if avail is not None and need > 0.9 * avail:
         raise RunError(f"{scene.source_path or scene.name}: {n:,} particles and a neighbour grid of {cells:,} "
@@ -332,16 +345,4 @@ def check_memory(scene, n, params):
 
 
 def available_memory():
-    if backend.current()["device_arch"] == "cuda":
-        return None  # device memory: Taichi's own allocator reports the failure
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    try:
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError):
-        return None
+    return backend.available_memory()

@@ -33,6 +33,7 @@ import time
 from ..errors import SceneError, UsageError
 from ..io.atomic import write_json, write_text
 from .args import Interrupted, Parser, backend_args, positive
+from .rundir import check_folder_name
 
 # the first columns of sweep.csv, in order; then one column per varied key (its value), then
 # per probe <probe>_final, <probe>_mean, <probe>_min, <probe>_max (and <probe>_ref_error,
@@ -131,7 +132,8 @@ def run_one(job):
     out = job["out"]
     summ_path = os.path.join(out, "summary.json")
     prior = _read_json(summ_path)
-    args = [sys.executable, "-m", "taichi_mps", job["scene"], "--out", out, "--no-render", "--quiet"] + job["args"]
+    args = [sys.executable, "-m", "taichi_mps", job["scene"], "--out", out, "--quiet"] + \
+        ([] if job.get("render") else ["--no-render"]) + job["args"]
     # a run made with other settings (another --set or --end-time) is not this sweep's: run it again
     same = prior is not None and (job.get("config") is None or _normal(prior.get("config")) == job["config"])
     if job["resume"] and same and prior.get("status") in FINISHED:
@@ -338,9 +340,14 @@ def main(argv):
     p.add_argument("--out", default=None, help="sweep folder (default renders/sweep_<scene>)")
     p.add_argument("--resume", action="store_true", help="skip finished runs, resume interrupted ones")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a scene key for every run")
-    p.add_argument("--end-time", type=positive, default=None)
+    p.add_argument("--end-time", type=positive, default=None, help="simulated seconds (overrides run.end_time)")
+    p.add_argument("--render", action="store_true", help="frames and a video in every run (off by default)")
+    p.add_argument("--no-render", action="store_true", help="no frames and no video (a sweep's default)")
+    p.add_argument("--quiet", action="store_true", help="only warnings, failures and the final line")
     backend_args(p)
     a = p.parse_args(argv)
+    if a.render and a.no_render:
+        raise UsageError("--render and --no-render: give one of them")
     from .. import backend
     from ..scene.catalog import resolve_scene
 
@@ -360,6 +367,8 @@ def main(argv):
     if len(set(names)) != len(names):
         raise UsageError("--vary: two combinations give the same run name: " + ", ".join(sorted(names)))
     out_dir = os.path.abspath(a.out or os.path.join("renders", f"sweep_{scenes[0].name}"))
+    for n in names:   # a path the file system cannot hold is refused before anything is made
+        check_folder_name(os.path.join(out_dir, n), "--out")
     if os.path.exists(os.path.join(out_dir, "sweep.csv")) and not a.resume:
         raise UsageError(f"{out_dir} already holds a sweep; pass --resume to continue it or --out elsewhere")
     cores = os.cpu_count() or 1
@@ -381,15 +390,16 @@ def main(argv):
         base_args += ["--set", s]
     from ..scene.schema import scene_to_dict
 
-    work = [{"scene": scene_path, "out": os.path.join(out_dir, n), "resume": a.resume, "env": env,
+    work = [{"scene": scene_path, "out": os.path.join(out_dir, n), "resume": a.resume, "env": env, "render": a.render,
              "config": _normal(scene_to_dict(sc)),
              "args": base_args + sum((["--set", f"{k}={v}"] for k, v in c), [])}
             for n, c, sc in zip(names, combos, scenes)]
     meta = {"scene": scene_path, "varied": keys, "zip": a.zip, "jobs": jobs, "threads_per_run": threads,
             "scheduler": a.scheduler, "arch": a.arch, "precision": a.precision, "set": a.set}
-    print(f"sweep: {len(work)} runs of {scenes[0].name} in {out_dir}"
-          + (f" on {a.scheduler}" if a.scheduler else f", {jobs} at a time, {threads} thread(s) each"),
-          file=sys.stderr, flush=True)
+    if not a.quiet:
+        print(f"sweep: {len(work)} runs of {scenes[0].name} in {out_dir}"
+              + (f" on {a.scheduler}" if a.scheduler else f", {jobs} at a time, {threads} thread(s) each"),
+              file=sys.stderr, flush=True)
     t0 = time.time()
     results = [None] * len(work)
     interrupted = _execute(work, results, jobs, client)
@@ -401,6 +411,8 @@ def main(argv):
     meta["observed_order"] = orders
     write_table(out_dir, rows, keys, meta)
     for r in rows:
+        if a.quiet and r["status"] in ("completed", "completed_with_warnings"):
+            continue
         print(f"  {r['run']}: {r['status']}" + (f", {r['wall_time_s']:.1f} s" if r.get("wall_time_s") else ""),
               file=sys.stderr)
     if warn is not None:

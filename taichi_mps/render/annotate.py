@@ -20,6 +20,21 @@ def _fmt(v):
     return f"{v:.4g}"
 
 
+def nice_ticks(lo: float, hi: float, most: int = 6):
+    """Evenly spaced round values (step 1, 2 or 5 x 10^k) in [lo, hi], at least 3 and at most
+    ``most`` of them (Heckbert, "Nice numbers for graph labels", Graphics Gems, 1990)."""
+    span = hi - lo
+    if not np.isfinite(span) or span <= 0:
+        return [lo]
+    for step in sorted(m * 10.0 ** e for e in range(int(np.floor(np.log10(span))) - 2,
+                                                   int(np.floor(np.log10(span))) + 1) for m in (1, 2, 5)):
+        first = np.ceil(lo / step - 1e-9) * step
+        ticks = [first + k * step for k in range(int(np.floor((hi - first) / step + 1e-9)) + 1)]
+        if 3 <= len(ticks) <= most:
+            return [0.0 if abs(t) < 1e-9 * step else float(t) for t in ticks]
+    return [lo, hi]
+
+
 def annotate(img: np.ndarray, t: float, title: str, field: str, vrange) -> np.ndarray:
     h, w, _ = img.shape
     im = Image.fromarray(img)
@@ -41,6 +56,10 @@ def annotate(img: np.ndarray, t: float, title: str, field: str, vrange) -> np.nd
     d.rectangle([x0, y0, x0 + 21, y1 - 1], outline=(60, 60, 60))
     unit = UNITS.get(field, "")
     d.text((x0, y0 - 18), field.replace("_", " ") + (f" [{unit}]" if unit else ""), fill=(20, 20, 20), font=small)
-    d.text((x0 + 28, y0), _fmt(vrange[1]), fill=(20, 20, 20), font=small)
-    d.text((x0 + 28, y1 - 14), _fmt(vrange[0]), fill=(20, 20, 20), font=small)
+    lo, hi = float(vrange[0]), float(vrange[1])
+    span = (hi - lo) or 1.0
+    for v in nice_ticks(lo, hi):
+        y = int(round(y1 - 1 - (v - lo) / span * (y1 - 1 - y0)))
+        d.line([x0 + 22, y, x0 + 27, y], fill=(60, 60, 60))
+        d.text((x0 + 30, y), _fmt(v), fill=(20, 20, 20), font=small, anchor="lm")
     return np.asarray(im)

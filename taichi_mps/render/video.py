@@ -13,7 +13,8 @@ class EncodeError(RenderError):
 
 def write_png(path, img):
     os.makedirs(os.path.dirname(path), exist_ok=True)
-    tmp = path + ".tmp.png"
+    # hidden, and ending in .png for imageio: never taken for a frame if left by a kill
+    tmp = os.path.join(os.path.dirname(path), "." + os.path.basename(path) + ".tmp.png")
     imageio.imwrite(tmp, img)
     os.replace(tmp, path)
 

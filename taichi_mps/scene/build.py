@@ -196,6 +196,7 @@ def _mesh_solid(scene, i, w, l0, dummy_layers, warn, origin):
     path = scene.source_path or scene.name
     where = f"{path}: wall[{i}]"
     shape = shape_of(w, scene.particles.dim, os.path.dirname(os.path.abspath(path)), where)
+    _check_in_domain(scene, shape, where)
     reach = (w.wall_layers + dummy_layers) * l0
     x, dist = sample(shape, origin, l0, reach, skin_only=True)
     if not len(x):
@@ -203,12 +204,39 @@ def _mesh_solid(scene, i, w, l0, dummy_layers, warn, origin):
                          f"spacing); use a smaller l0 or a thicker solid")
     depth = float(dist.max())
     if depth < w.wall_layers * l0 and warn is not None:
-        thick = 2.0 * depth + l0
-        warn(f"wall[{i}] is about {thick:.3g} m thick, thinner than its {w.wall_layers} wall layers on both "
-             f"faces need ({2 * w.wall_layers * l0:.3g} m at l0 = {l0}): every particle is WALL and the "
+        thick, need = 2.0 * depth + l0, 2 * w.wall_layers * l0
+        a, b = _distinct(thick, need)
+        warn(f"wall[{i}] is about {a} m thick, thinner than its {w.wall_layers} wall layers on both "
+             f"faces need ({b} m at l0 = {l0}): every particle is WALL and the "
              f"faces share them; l0 <= {thick / (2 * w.wall_layers + 1):.3g} would resolve it")
     kind = np.where(dist < w.wall_layers * l0, WALL, DUMMY).astype(np.int32)
     return x, kind, shape
+
+
+def _check_in_domain(scene, shape, where):
+    """A surface reaching out of the domain would put particles outside it -- and a mesh in
+    the wrong units (scale) would be sampled on a lattice of its own size: refused first."""
+    lo, hi = np.array(scene.domain.lo), np.array(scene.domain.hi)
+    tol = 0.5 * scene.particles.l0
+    if np.any(shape.lo < lo - tol) or np.any(shape.hi > hi + tol):
+        size = shape.hi - shape.lo
+        raise SceneError(f"{where}: the surface spans {_pt(shape.lo)}..{_pt(shape.hi)} (size {_pt(size)}, after "
+                         f"scale, rotate and translate), beyond the domain lo={scene.domain.lo}, "
+                         f"hi={scene.domain.hi}; check scale (the file's units: a mesh in mm needs "
+                         f"scale = 0.001) and translate, or enlarge [domain]")
+
+
+def _pt(v):
+    return "[" + ", ".join(f"{x:.4g}" for x in v) + "]"
+
+
+def _distinct(a, b):
+    """``a`` and ``b`` to 3 significant digits, or as many more as tell them apart."""
+    for digits in range(3, 13):
+        sa, sb = f"{a:.{digits}g}", f"{b:.{digits}g}"
+        if sa != sb:
+            break
+    return sa, sb
 
 
 def _fluid_particles(scene, i, f, l0, origin):
@@ -219,6 +247,7 @@ def _fluid_particles(scene, i, f, l0, origin):
 
     path = scene.source_path or scene.name
     shape = shape_of(f, scene.particles.dim, os.path.dirname(os.path.abspath(path)), f"{path}: fluid[{i}]")
+    _check_in_domain(scene, shape, f"{path}: fluid[{i}]")
     x, _ = sample(shape, origin, l0, l0)
     return x, np.full(len(x), FLUID, np.int32)
 
@@ -393,27 +422,18 @@ def count_particles(scene: Scene) -> int:
     return int(round(total))
 
 
-def grid_cells(scene: Scene, params: SolverParams) -> int:
-    """Cells of the neighbour grid over the domain (its side is the list radius); raises
-    :class:`SceneError` when the domain needs more than the device indices address."""
+def grid_shape(scene: Scene, params: SolverParams):
+    """Cells of the neighbour grid over the domain along each axis (its side is the list
+    radius); raises :class:`SceneError` when the domain needs more than the device indices
+    address."""
     side = params.re_max + params.skin
     lo, hi = scene.domain.lo, scene.domain.hi
-    cells = math.prod(float(max(1, math.ceil((b - a) / side))) for a, b in zip(lo, hi))
+    shape = tuple(max(1, math.ceil((b - a) / side)) for a, b in zip(lo, hi))
+    cells = math.prod(float(n) for n in shape)
     if cells > MAX_INDEX:
         raise SceneError(f"{scene.source_path or scene.name}: the domain lo={lo}, hi={hi} needs about "
                          f"{cells:.3g} neighbour-grid cells of {side:.3g} m, more than {MAX_INDEX:,}; "
                          f"shrink [domain] to the region the fluid can reach")
-    return int(cells)
+    return shape
 
 
-# bytes per neighbour-grid cell: cell_count, cell_start (and the two-level cell map), i32
-GRID_BYTES_PER_CELL = 12
-
-
-def estimate_bytes(n_particles: int, dim: int, pair_weights: bool, precision: str, cells: int = 0) -> int:
-    """Memory a simulation of n particles and a grid of ``cells`` cells needs (measured
-    per-particle sizes of BENCHMARKS.md, f64; halved reals for f32), with a 20% margin."""
-    per = {(2, True): 830, (2, False): 600, (3, True): 2370, (3, False): 910}[(dim, bool(pair_weights))]
-    if precision == "f32":
-        per = int(per * 0.6)
-    return int(1.2 * (per * n_particles + GRID_BYTES_PER_CELL * cells))

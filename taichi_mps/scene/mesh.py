@@ -180,6 +180,26 @@ def _unravel(local, ext):
 
 
 # ---- loading -------------------------------------------------------------------------------
+def _not_a_mesh_file(path, ext):
+    """Why ``path`` cannot be an STL or PLY file by its first bytes and size, or None: a
+    binary STL is an 80-byte header, a triangle count N and 50 bytes per triangle; an ASCII
+    one begins with 'solid'; a PLY with 'ply'."""
+    size = os.path.getsize(path)
+    with open(path, "rb") as fh:
+        head = fh.read(84)
+    if ext == "ply":
+        return None if head[:3] == b"ply" else "it does not begin with 'ply'"
+    if ext != "stl":
+        return None
+    if len(head) == 84 and 84 + 50 * int.from_bytes(head[80:84], "little") == size:
+        return None
+    if head.lstrip()[:5].lower() == b"solid":
+        return None
+    n = int.from_bytes(head[80:84], "little") if len(head) == 84 else 0
+    return (f"{size} bytes: neither a binary STL (84 + 50 x {n} triangles = {84 + 50 * n} bytes) nor an ASCII "
+            f"one (beginning with 'solid')")
+
+
 def rotation(degrees):
     """Rotation matrix of rotations about x, then y, then z, by ``degrees`` (3,)."""
     rx, ry, rz = (math.radians(a) for a in degrees)
@@ -204,10 +224,23 @@ def load_mesh_file(path, where):
     ext = os.path.splitext(path)[1].lower().lstrip(".")
     if ext not in ("stl", "obj", "ply"):
         raise SceneError(f"{where}: file {path!r}: expected an .stl, .obj or .ply mesh")
+    bad = _not_a_mesh_file(path, ext)
+    if bad:
+        raise SceneError(f"{where}: {path!r} is not an .{ext} mesh ({bad})")
     try:
-        mesh = trimesh.load(path, force="mesh", process=True)
+        mesh = trimesh.load(path, force="mesh", process=False)
+    except ImportError as exc:  # a reader of trimesh's that needs an optional package
+        raise SceneError(f"{where}: cannot read {path!r}: trimesh needs the package {exc.name!r} for it "
+                         f"(pip install {exc.name})") from None
     except Exception as exc:  # trimesh raises many kinds on a corrupt file
         raise SceneError(f"{where}: cannot read {path!r} as a mesh ({type(exc).__name__}: {exc})") from None
+    if isinstance(mesh, trimesh.Trimesh) and len(mesh.vertices):
+        finite = np.isfinite(mesh.vertices).all(axis=1)
+        if not finite.all():
+            k = int(np.flatnonzero(~finite)[0])
+            raise SceneError(f"{where}: {path!r} has {int((~finite).sum())} vertices with non-finite coordinates "
+                             f"(e.g. vertex {k}: {mesh.vertices[k].tolist()}); fix the file")
+        mesh.process()
     if not isinstance(mesh, trimesh.Trimesh) or not len(mesh.faces):
         raise SceneError(f"{where}: {path!r} holds no triangles")
     if not mesh.is_watertight:

@@ -222,19 +222,41 @@ SECTIONS = (("", Scene), ("particles.", Particles), ("domain.", Domain), ("[[flu
 
 # ---- validation ----------------------------------------------------------------------------
 class _Checker:
-    """Scene-level checks: messages prefixed with the scene file."""
+    """Scene-level checks: messages prefixed with the scene file, or with the ``--set``
+    argument that gave the key (``overrides``: dotted key -> the argument)."""
 
-    def __init__(self, path: str):
+    def __init__(self, path: str, overrides=None):
         self.path = path
+        self.overrides = overrides or {}
+
+    def where(self, key: str) -> str:
+        """Who gave ``key``: the ``--set`` argument that set it (or a table above it), else the file."""
+        k = key or ""
+        while k:
+            if k in self.overrides:
+                return f"--set {self.overrides[k]} (on {self.path})"
+            k = k.rsplit(".", 1)[0] if "." in k else ""
+        return self.path
 
     def fail(self, key: str, msg: str):
-        raise SceneError(f"{self.path}: {key}: {msg}" if key else f"{self.path}: {msg}")
+        raise SceneError(f"{self.where(key)}: {key}: {msg}" if key else f"{self.path}: {msg}")
 
     def bad(self, key, value, expected):
         try:
             options.bad(key, value, expected)
         except SettingError as exc:
-            raise SceneError(f"{self.path}: {exc}") from None
+            raise SceneError(f"{self.where(key)}: {exc}") from None
+
+    def setting(self, exc: SettingError):
+        return SceneError(f"{self.where(exc.key)}: {exc}")
+
+
+def _dotted(parts):
+    """['wall', '1', 'scale'] -> 'wall[1].scale' (the key path of the messages)."""
+    out = ""
+    for p in parts:
+        out = f"{out}[{p}]" if p.isdigit() and out else (f"{out}.{p}" if out else p)
+    return out
 
 
 # A name that becomes a file or folder name (the scene's run folder, a probe's plot, a solid's
@@ -422,15 +444,19 @@ def load_scene(path, overrides=()) -> Scene:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{path}: TOML syntax error: {exc}") from None
+    given = {}
     for item in overrides:
         keys, value = parse_override(item)
         apply_override(raw, keys, value, path)
-    return scene_from_dict(raw, path)
+        given[_dotted(keys)] = item
+    return scene_from_dict(raw, path, given)
 
 
-def scene_from_dict(raw: dict, path: str = "<scene>") -> Scene:
-    """A validated scene; ``numerics.method``'s preset fills the [numerics] keys not given."""
-    c = _Checker(path)
+def scene_from_dict(raw: dict, path: str = "<scene>", overrides=None) -> Scene:
+    """A validated scene; ``numerics.method``'s preset fills the [numerics] keys not given.
+    ``overrides``: the keys set on the command line (dotted key -> the ``--set`` argument),
+    which a message about them names instead of the file."""
+    c = _Checker(path, overrides)
     given = ()
     if isinstance(raw, dict) and isinstance(raw.get("numerics"), dict):
         given = tuple(raw["numerics"])
@@ -438,7 +464,7 @@ def scene_from_dict(raw: dict, path: str = "<scene>") -> Scene:
     try:
         scene = options.load_section(Scene, raw, "")
     except SettingError as exc:
-        raise SceneError(f"{path}: {exc}") from None
+        raise c.setting(exc) from None
     if not scene.name:
         scene.name = safe_file_stem(os.path.splitext(os.path.basename(path))[0])
     elif not safe_name(scene.name):
@@ -448,7 +474,7 @@ def scene_from_dict(raw: dict, path: str = "<scene>") -> Scene:
     try:
         check_given(scene.numerics, given)
     except SettingError as exc:
-        raise SceneError(f"{path}: {exc}") from None
+        raise c.setting(exc) from None
     return scene
 
 

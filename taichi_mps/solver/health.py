@@ -11,6 +11,7 @@ retried with a smaller dt (adaptive dt) or reported with the last good state int
 (:class:`~taichi_mps.solver.settings.Health`) to each step's report, and to the time step
 the run is about to take (a collapsing adaptive dt means the flow has blown up).
 """
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -206,6 +207,12 @@ class HealthPolicy:
             if v:
                 return v
         self.cg_streak = 0 if info.solve.converged else self.cg_streak + 1
+        if not math.isfinite(info.solve.residual):
+            # not a solve that needs more iterations: its arithmetic left the number range
+            v = trouble(c.nonfinite, f"the pressure solve overflowed (relative residual {info.solve.residual} "
+                                     f"after {info.solve.iterations} iterations)", shrink=True)
+            if v:
+                return v
         if self.cg_streak >= c.cg_failures:
             v = trouble(c.cg, f"the pressure solve did not converge in {self.cg_streak} consecutive steps "
                               f"(last: {info.solve.iterations} iterations, relative residual "
@@ -228,6 +235,8 @@ class HealthPolicy:
 
 
 FIXES = {
+    "the pressure solve overflowed": "check the scene's magnitudes (physics.rho, physics.gravity, particles.l0, numerics.dt): "
+                  "the pressure's arithmetic left the floating-point range",
     "non-finite": "reduce dt (or numerics.courant), check the scene for overlapping particles",
     "Courant": "reduce dt, or set numerics.courant (e.g. 0.2) for an adaptive time step",
     "particle": "reduce dt or numerics.courant; a particle squeezed between walls also does this",

@@ -22,10 +22,10 @@ from ..linalg.jacobi import Jacobi
 from ..linalg.pcg import PCG, SolveInfo
 from ..linalg.ssor import SSOR
 from ..linalg.twolevel import CoarseStorageShort, TwoLevel
-from ..mps.weights import lattice_constants
 from ..search.grid import NeighbourGrid
 from ..search.nlist import NeighbourList
 from ..state import FLUID, WALL, ParticleState
+from . import memory
 from .collision import DynamicCollision
 from .forces import WallForces
 from .health import HealthCheck, HealthReport
@@ -109,11 +109,10 @@ class Simulation:
         self.grid = NeighbourGrid(self.state, domain_lo, domain_hi, self.radius)
         # Room for every neighbour within the list radius at 1.5x the ideal lattice's count
         # (2x in 2D, where it is cheap); a denser crowd grows the list (see _build_list).
-        ideal = lattice_constants(self.dim, params.l0, self.radius).count
         self.workers = None
         self.pcg = None
         self.coarse = None
-        self._make_workers(int(self.state.capacity * ideal * (2.0 if self.dim == 2 else 1.5)) + 64)
+        self._make_workers(memory.list_entries(self.state.capacity, self.dim, params.l0, self.radius))
         self.time = 0.0
         self.steps = 0
         self.removed = 0
@@ -165,7 +164,7 @@ class Simulation:
         if kind == "twolevel":
             # ~ n_coarse * bandwidth: aggregates of a few l0 across, a band of one row
             # (2D) or one plane (3D) of cells
-            band_entries = band_entries or max(4096, 16 * self.state.capacity)
+            band_entries = band_entries or memory.initial_band(self.state.capacity)
             self.coarse = pre = TwoLevel(self.grid, self.state.capacity, band_entries)
         elif kind == "ssor":
             pre = SSOR(self.state.capacity, p.ssor_omega)
@@ -183,7 +182,10 @@ class Simulation:
             return self.pcg.solve(self.ppe, self.state.p, self.ppe.rhs, self.tol, p.cg_max_iter)
         except CoarseStorageShort as short:
             # kernels of the new PCG compile once; the band then keeps its size
-            self._make_solver(int(short.need * 1.5) + 64)
+            grow = int(short.need * 1.5) + 64
+            memory.check_growth("two-level preconditioner's band",
+                                (grow - self.coarse.band_entries) * memory.real_bytes(self.precision))
+            self._make_solver(grow)
             return self.pcg.solve(self.ppe, self.state.p, self.ppe.rhs, self.tol, p.cg_max_iter)
 
     def rebuild_neighbours(self) -> int:
@@ -214,6 +216,8 @@ class Simulation:
         if need > self.nlist.max_entries:
             import warnings
 
+            memory.check_growth("neighbour list", memory.list_bytes(int(need * 1.25) + 64 - self.nlist.max_entries,
+                                                                     self.params.pair_weights, self.precision))
             warnings.warn(f"neighbour list grown from {self.nlist.max_entries} to {int(need * 1.25)} "
                           f"entries (particles crowded beyond the reserve); kernels recompile once")
             self._make_workers(int(need * 1.25) + 64)
