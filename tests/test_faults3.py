@@ -671,7 +671,7 @@ def test_more_messages_say_what_is_wrong(tmp_path):
     assert r.returncode == 2 and "over the 255" in r.stderr and not (tmp_path / "l2").exists(), r.stderr
     t0 = time.time()
     r = cli("bench", "--json", str(tmp_path / "no" / "such" / "b.json"))
-    assert r.returncode == 2 and "--json" in r.stderr and "does not exist" in r.stderr, r.stderr
+    assert r.returncode == 2 and "--json" in r.stderr and "cannot write there" in r.stderr and "does not exist" in r.stderr, r.stderr
     assert time.time() - t0 < 60
     r = cli(str(tmp_path / "s.toml"), "--set", "physics.rho=1e308", "--no-render", "--out", str(tmp_path / "rho"))
     assert r.returncode == 3 and "the pressure solve overflowed" in r.stderr and "cg_max_iter" not in r.stderr

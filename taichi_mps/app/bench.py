@@ -179,7 +179,8 @@ def _check_writable(path):
     if os.path.isdir(path):
         raise UsageError(f"--json {path}: is a folder; give a file name")
     if not os.path.isdir(folder):
-        raise UsageError(f"--json {path}: the folder {folder} does not exist")
+        why = "is not a folder" if os.path.exists(folder) else "does not exist"
+        raise UsageError(f"--json {path}: cannot write there: {folder} {why}")
     try:
         with tempfile.TemporaryFile(dir=folder):
             pass
