@@ -64,7 +64,8 @@ def test_bench_times_each_method_on_the_same_particles(f64):
     assert (pb.method, pb.source, pb.shifting, pb.re_nd_ratio) == ("classical", "pnd", False, 3.1)
 
 
-@pytest.mark.parametrize("method", ["default", "classical"])
+# the classical method's run is the long one; the default suite keeps the package default's
+@pytest.mark.parametrize("method", ["default", pytest.param("classical", marks=pytest.mark.slow)])
 def test_every_timed_method_survives_its_benchmark(tmp_path, method, f64):
     """bench --check: MPS-Basic's dam break at its own l0 = 0.025 m and dt, 2 s (the surge, its
     run-up on the far wall and the plunging reflected wave), completes with no health warning:

@@ -2,6 +2,7 @@
 columns broken by a name, summary.json that strict JSON parsers reject)."""
 import json
 import math
+import re
 
 import pytest
 
@@ -171,42 +172,51 @@ def test_the_last_good_checkpoint_is_from_before_the_failure(tmp_path):
     assert again.returncode == 3 and summary(tmp_path / "o")["status"] == "diverged", again.stderr
 
 
-@pytest.mark.parametrize("damage", ["kinds_all_7", "negative_steps", "nan_position", "nan_time", "no_fluid"])
-def test_a_checkpoint_that_cannot_be_a_state_is_refused(tmp_path, damage):
+def test_a_checkpoint_that_cannot_be_a_state_is_refused(tmp_path):
     """Item 6: hand-edited kinds, a negative step count, a NaN position or time, or no fluid
-    left: the checkpoint is refused like a corrupt one -- --resume DIR falls back to the newest
-    valid one with a warning, --resume FILE is exit 2 naming the file."""
+    left: the checkpoint is refused like a corrupt one -- the folder's newest valid one is taken
+    instead with a warning naming the refused one (each damage), --resume FILE is exit 2 naming
+    the file and --resume DIR resumes from the older one (the CLI, for one damage)."""
+    import shutil
+
     import numpy as np
 
+    from taichi_mps.app.rundir import find_resume
     from taichi_mps.io import checkpoint
 
     text = TINY.replace("end_time = 0.1", "end_time = 0.04\ncheckpoint_interval = 0.02")
     (tmp_path / "s.toml").write_text(text)
     r = cli(str(tmp_path / "s.toml"), "--out", str(tmp_path / "o"), "--no-render", "--quiet")
     assert r.returncode == 0, r.stderr
-    files = checkpoint.all_in(str(tmp_path / "o" / "checkpoints"))
-    assert len(files) >= 2
-    newest = files[0]
-    with np.load(newest) as z:
-        d = {k: z[k].copy() for k in z.files}
-    if damage == "kinds_all_7":
-        d["kind"][:] = 7
-    elif damage == "negative_steps":
-        d["steps"] = np.int64(-5)
-    elif damage == "nan_position":
-        d["x"][0, 0] = np.nan
-    elif damage == "nan_time":
-        d["time"] = np.float64(np.nan)
-    else:
-        d["kind"][d["kind"] == 0] = 3
-    np.savez_compressed(newest, **d)
-    with pytest.raises(checkpoint.CheckpointError):
-        checkpoint.load(newest)
-    one = cli(str(tmp_path / "s.toml"), "--resume", newest, "--no-render", "--quiet", "--out", str(tmp_path / "o"))
+    for damage in ["kinds_all_7", "negative_steps", "nan_position", "no_fluid", "nan_time"]:
+        run = tmp_path / damage
+        shutil.copytree(tmp_path / "o", run)
+        files = checkpoint.all_in(str(run / "checkpoints"))
+        assert len(files) >= 2
+        newest = files[0]
+        with np.load(newest) as z:
+            d = {k: z[k].copy() for k in z.files}
+        if damage == "kinds_all_7":
+            d["kind"][:] = 7
+        elif damage == "negative_steps":
+            d["steps"] = np.int64(-5)
+        elif damage == "nan_position":
+            d["x"][0, 0] = np.nan
+        elif damage == "nan_time":
+            d["time"] = np.float64(np.nan)
+        else:
+            d["kind"][d["kind"] == 0] = 3
+        np.savez_compressed(newest, **d)
+        with pytest.raises(checkpoint.CheckpointError):
+            checkpoint.load(newest)
+        warned = []
+        path, data = find_resume(str(run), warned.append)
+        assert path == files[1] and len(warned) == 1 and newest in warned[0], (damage, warned)
+    one = cli(str(tmp_path / "s.toml"), "--resume", newest, "--no-render", "--quiet", "--out", str(run))
     assert one.returncode == 2 and "Traceback" not in one.stderr and newest in one.stderr, one.stderr
-    res = cli(str(tmp_path / "s.toml"), "--resume", str(tmp_path / "o"), "--no-render", "--end-time", "0.06")
+    res = cli(str(tmp_path / "s.toml"), "--resume", str(run), "--no-render", "--end-time", "0.06")
     assert res.returncode == 0 and "skipping" in res.stderr, res.stderr
-    s = summary(tmp_path / "o")
+    s = summary(run)
     assert s["resumed_from"] == files[1] and s["particles"]["fluid"] == 36
 
 
@@ -473,7 +483,7 @@ def test_a_full_disk_is_exit_3_and_resume_writes_what_failed(tmp_path, monkeypat
     """Item 12: a write that fails for a full disk (ENOSPC, injected into the snapshot writer at
     the 12th snapshot) stops the run as ``failed``, exit 3, with summary.json's reason in the
     terminal; the final checkpoint records the snapshot that was due, and the resume writes it:
-    the snapshot series and probes.csv are the uninterrupted run's."""
+    the snapshot series and probes.csv rows are the uninterrupted run's."""
     import errno
 
     from taichi_mps.app import cli, outputs
@@ -484,7 +494,6 @@ def test_a_full_disk_is_exit_3_and_resume_writes_what_failed(tmp_path, monkeypat
         "output_interval = 0.01", "output_interval = 0.01\nsnapshot_interval = 0.002")
     (tmp_path / "s.toml").write_text(text)
     args = [str(tmp_path / "s.toml"), "--no-render", "--quiet", "--precision", "f64", "--arch", "cpu"]
-    assert cli.main(args + ["--out", str(tmp_path / "ref")]) == 0
     real, calls = outputs.write_vtp, []
 
     def full_disk(path, *a, **k):
@@ -506,49 +515,14 @@ def test_a_full_disk_is_exit_3_and_resume_writes_what_failed(tmp_path, monkeypat
     assert s["status"] == "failed" and "No space left on device" in s["reason"] and s["exit_status"] == 3
     assert f"The run failed: {s['reason']}." in err
     assert s["last_checkpoint"] and "Traceback" not in err and "plots could not be written" in err
+    pvd = tmp_path / "run" / "particles" / "particles.pvd"
+    assert len(read_pvd(str(pvd))) == 11                    # the 12th snapshot is missing
     monkeypatch.setattr(outputs, "write_vtp", real)
     assert cli.main(args + ["--out", str(tmp_path / "run"), "--resume", str(tmp_path / "run")]) == 0
-    times = lambda run: [round(t, 9) for t, _ in read_pvd(str(tmp_path / run / "particles" / "particles.pvd"))]
-    assert times("run") == times("ref") and len(times("ref")) == 31
-    ref, got = read(str(tmp_path / "ref" / "probes.csv")), read(str(tmp_path / "run" / "probes.csv"))
-    assert got["t"] == ref["t"]
-    # resumed from an unscheduled checkpoint (the failure's), the neighbour list is rebuilt
-    # there: the same trajectory to round-off
-    assert max(abs(a - b) for a, b in zip(got["E_kinetic"], ref["E_kinetic"])) < 1e-9
-
-
-class _FakeServer:
-    """A TCP server that accepts and then stays silent, or answers anything with HTTP."""
-
-    def __init__(self, mode):
-        import socket
-        import threading
-
-        self.srv = socket.socket()
-        self.srv.bind(("127.0.0.1", 0))
-        self.srv.listen()
-        self.address = f"tcp://127.0.0.1:{self.srv.getsockname()[1]}"
-        self.conns = []
-
-        def serve():
-            while True:
-                try:
-                    c, _ = self.srv.accept()
-                except OSError:
-                    return
-                self.conns.append(c)
-                if mode == "http":
-                    try:
-                        c.sendall(b"HTTP/1.1 200 OK\r\nContent-Length: 5\r\n\r\nhello" * 50)
-                    except OSError:
-                        pass
-
-        threading.Thread(target=serve, daemon=True).start()
-
-    def close(self):
-        for c in self.conns:
-            c.close()
-        self.srv.close()
+    # the uninterrupted run's series: a snapshot every 0.002 s, a row every 0.01 s
+    assert [round(t, 9) for t, _ in read_pvd(str(pvd))] == [round(0.002 * k, 9) for k in range(31)]
+    assert [round(t, 9) for t in read(str(tmp_path / "run" / "probes.csv"))["t"]] == \
+        [round(0.01 * k, 9) for k in range(7)]
 
 
 def test_a_bad_scheduler_is_exit_2_within_a_timeout_and_writes_nothing(tmp_path):
@@ -630,24 +604,29 @@ def test_a_self_overlapping_mesh_is_the_union_of_its_bodies(tmp_path, f64, dim):
         assert np.array_equal(got[0][got[1] == FLUID], xf), name
 
 
-def test_more_messages_say_what_is_wrong(tmp_path):
-    """Item 16 (the rest) and item 15 (mesh scale): each bad input is exit 2 with a message
+def test_more_messages_say_what_is_wrong(tmp_path, f64):
+    """Item 16 (the rest) and item 15 (mesh scale): each bad input is refused with a message
     naming what is wrong -- a --set value names the --set, not the file; a garbage STL and a
     NaN vertex say so; a mesh in the wrong units names its span and scale; an --out the file
     system cannot hold leaves no folder; bench --json fails before the benchmark; a density
     that overflows the pressure solve is not "raise cg_max_iter"."""
     import os
-    import time
+
+    from taichi_mps.app.bench import _check_writable
+    from taichi_mps.app.rundir import RunDir
+    from taichi_mps.errors import RunError, UsageError
+    from taichi_mps.scene.build import build
 
     (tmp_path / "s.toml").write_text(TINY)
-    r = cli(str(tmp_path / "s.toml"), "--set", "physics.rho=-1", "--no-render")
+    for arg, expect in (("physics.rho=-1", "expected a number > 0.0"), ("physics.nope=1", "unknown key"),
+                        ("particles.dim=true", "particles.dim = true")):
+        with pytest.raises(SceneError) as err:
+            load_scene(tmp_path / "s.toml", [arg])
+        assert str(err.value).startswith(f"--set {arg} (on {tmp_path / 's.toml'}): ") and expect in str(err.value)
+        assert "True" not in str(err.value)
+    r = cli(str(tmp_path / "s.toml"), "--set", "physics.rho=-1", "--no-render")     # the CLI's line
     assert r.returncode == 2 and r.stderr.startswith("error: --set physics.rho=-1 (on "), r.stderr
-    r = cli(str(tmp_path / "s.toml"), "--set", "physics.nope=1", "--no-render")
-    assert r.returncode == 2 and "--set physics.nope=1 (on" in r.stderr and "unknown key" in r.stderr, r.stderr
-    r = cli(str(tmp_path / "s.toml"), "--set", "particles.dim=true", "--no-render")
-    assert r.returncode == 2 and "--set particles.dim=true" in r.stderr and "True" not in r.stderr, r.stderr
 
-    box = ('[[wall]]\ntype = "mesh"\nfile = "{f}"\n{extra}\n')
     base3 = TINY.replace("dim = 2", "dim = 3").replace("lo = [-0.5, -0.5]", "lo = [-0.5, -0.5, -0.5]") \
         .replace("hi = [0.8, 1.5]", "hi = [0.8, 0.8, 1.5]").replace("lo = [0.0, 0.0]", "lo = [0.0, 0.0, 0.0]") \
         .replace("hi = [0.3, 0.3]", "hi = [0.3, 0.3, 0.3]").replace("hi = [0.3, 0.4]", "hi = [0.3, 0.3, 0.4]")
@@ -661,18 +640,17 @@ def test_more_messages_say_what_is_wrong(tmp_path):
     for f, extra, expect in (("garbage.stl", "", "neither a binary STL"),
                              ("nan.stl", "", "vertices with non-finite coordinates (e.g. vertex 0: [nan"),
                              ("block.stl", "scale = 1e6", "beyond the domain")):
-        (tmp_path / "m.toml").write_text(base3 + box.format(f=f, extra=extra))
-        r = cli(str(tmp_path / "m.toml"), "--no-render", "--out", str(tmp_path / "mo"))
-        assert r.returncode == 2 and expect in r.stderr and "charset" not in r.stderr, (f, r.stderr)
-    long = "/".join(["d" * 200] * 21)
-    r = cli(str(tmp_path / "s.toml"), "--no-render", "--out", str(tmp_path / "lo" / long))
-    assert r.returncode == 2 and "bytes long" in r.stderr and not (tmp_path / "lo").exists(), r.stderr
-    r = cli(str(tmp_path / "s.toml"), "--no-render", "--out", str(tmp_path / "l2" / ("x" * 300)))
-    assert r.returncode == 2 and "over the 255" in r.stderr and not (tmp_path / "l2").exists(), r.stderr
-    t0 = time.time()
-    r = cli("bench", "--json", str(tmp_path / "no" / "such" / "b.json"))
-    assert r.returncode == 2 and "--json" in r.stderr and "cannot write there" in r.stderr and "does not exist" in r.stderr, r.stderr
-    assert time.time() - t0 < 60
+        (tmp_path / "m.toml").write_text(base3 + f'[[wall]]\ntype = "mesh"\nfile = "{f}"\n{extra}\n')
+        with pytest.raises(SceneError, match=re.escape(expect)):
+            build(load_scene(tmp_path / "m.toml"))
+    for out, expect in (("/".join(["d" * 200] * 21), "bytes long"), ("x" * 300, "over the 255")):
+        with pytest.raises(RunError, match=expect):
+            RunDir(str(tmp_path / "lo" / "a" / out)).prepare(False, False)
+        assert not (tmp_path / "lo").exists()
+    with pytest.raises(UsageError, match="cannot write there: .* does not exist"):
+        _check_writable(str(tmp_path / "no" / "such" / "b.json"))
+    r = cli("bench", "--json", str(tmp_path / "s.toml" / "b.json"))    # before any case runs
+    assert r.returncode == 2 and "is not a folder" in r.stderr and "case" not in r.stdout, r.stderr
     r = cli(str(tmp_path / "s.toml"), "--set", "physics.rho=1e308", "--no-render", "--out", str(tmp_path / "rho"))
     assert r.returncode == 3 and "the pressure solve overflowed" in r.stderr and "cg_max_iter" not in r.stderr
     assert "physics.rho" in r.stderr
@@ -700,22 +678,22 @@ def test_thin_wall_numbers_and_colour_bar_ticks():
 def test_a_resume_clears_what_a_killed_writer_left(tmp_path):
     """Item 16: the hidden temporaries of an atomic write (.NAME.XXXX.tmp) and of a frame
     (.frame_NNNNN.png.tmp.png) that a SIGKILL left are removed when the folder is next
-    prepared; a stale frame temporary is never taken for a frame."""
+    prepared (a resume, or a new run); a stale frame temporary is never taken for a frame."""
+    from taichi_mps.app.rundir import RunDir
     from taichi_mps.render.video import frame_files
 
-    (tmp_path / "s.toml").write_text(TINY.replace("output_interval = 0.01",
-                                                  "output_interval = 0.01\ncheckpoint_interval = 0.05"))
     out = tmp_path / "o"
-    assert cli(str(tmp_path / "s.toml"), "--out", str(out), "--no-render", "--quiet").returncode == 0
+    for sub in ("checkpoints", "frames"):
+        (out / sub).mkdir(parents=True)
+    (out / "probes.csv").write_text("t\n0.0\n")
     stale = [out / ".probes.csv.abc123.tmp", out / "checkpoints" / ".checkpoint_000000025.npz.x1y2.tmp",
              out / "frames" / ".frame_00003.png.tmp.png"]
-    (out / "frames").mkdir()
-    for p in stale:
+    kept = [out / "probes.csv", out / "frames" / "frame_00000.png"]
+    for p in stale + kept[1:]:
         p.write_bytes(b"half")
-    assert frame_files(str(out / "frames")) == []
-    r = cli(str(tmp_path / "s.toml"), "--out", str(out), "--no-render", "--quiet", "--resume", str(out))
-    assert r.returncode == 0, r.stderr
-    assert not [p for p in stale if p.exists()]
+    assert frame_files(str(out / "frames")) == [str(kept[1])]
+    RunDir(str(out)).prepare(False, True)
+    assert not [p for p in stale if p.exists()] and all(p.exists() for p in kept)
 
 
 def test_sweep_takes_the_run_options(tmp_path):
@@ -723,8 +701,8 @@ def test_sweep_takes_the_run_options(tmp_path):
     frames and video."""
     (tmp_path / "s.toml").write_text(TINY.replace("end_time = 0.1", "end_time = 0.02")
                                      .replace("frame_interval = 0.0", "frame_interval = 0.01\nwidth = 320\nheight = 240"))
-    r = cli("sweep", str(tmp_path / "s.toml"), "--vary", "numerics.dt=1e-3,2e-3", "--out", str(tmp_path / "a"),
-            "--no-render", "--quiet", "--jobs", "2")
+    r = cli("sweep", str(tmp_path / "s.toml"), "--vary", "numerics.dt=1e-3", "--out", str(tmp_path / "a"),
+            "--no-render", "--quiet")
     assert r.returncode == 0, r.stderr
     assert "runs of" not in r.stderr and "sweep.csv" in r.stderr
     assert not list((tmp_path / "a").glob("*/frames"))

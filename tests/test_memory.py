@@ -72,7 +72,8 @@ print(json.dumps({"n": len(b.x), "grew": vm("VmHWM") - base, "est": est, "pre": 
 """
 
 
-@pytest.mark.parametrize("scene, l0", [("dam_break_2d", 0.001), ("dam_break_3d", 0.05)])
+@pytest.mark.parametrize("scene, l0", [("dam_break_2d", 0.001),
+                                       pytest.param("dam_break_3d", 0.05, marks=pytest.mark.slow)])
 def test_the_guard_covers_the_memory_a_run_uses(scene, l0):
     """A run's resident memory grows, from the runtime's start to its third step, by no more
     than the guard's estimate and by more than 40% of it (the estimate is not a blanket
