@@ -525,6 +525,40 @@ def test_a_full_disk_is_exit_3_and_resume_writes_what_failed(tmp_path, monkeypat
         [round(0.01 * k, 9) for k in range(7)]
 
 
+class _FakeServer:
+    """A TCP server that accepts and then stays silent, or answers anything with HTTP."""
+
+    def __init__(self, mode):
+        import socket
+        import threading
+
+        self.srv = socket.socket()
+        self.srv.bind(("127.0.0.1", 0))
+        self.srv.listen()
+        self.address = f"tcp://127.0.0.1:{self.srv.getsockname()[1]}"
+        self.conns = []
+
+        def serve():
+            while True:
+                try:
+                    c, _ = self.srv.accept()
+                except OSError:
+                    return
+                self.conns.append(c)
+                if mode == "http":
+                    try:
+                        c.sendall(b"HTTP/1.1 200 OK\r\nContent-Length: 5\r\n\r\nhello" * 50)
+                    except OSError:
+                        pass
+
+        threading.Thread(target=serve, daemon=True).start()
+
+    def close(self):
+        for c in self.conns:
+            c.close()
+        self.srv.close()
+
+
 def test_a_bad_scheduler_is_exit_2_within_a_timeout_and_writes_nothing(tmp_path):
     """Item 14: --scheduler notaurl, a server that is not Dask's, and one that accepts and never
     answers are exit 2 (or UsageError) with a message naming the address, in bounded time, and
