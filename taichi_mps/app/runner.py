@@ -277,7 +277,7 @@ class Runner:
                        cg_max=self.cg_max, warnings=self.warnings, resumed_from=self.resumed_from)
 
     def _finish(self, steps0):
-        sim, out = self.sim, self.outputs
+        out = self.outputs
         last = None
         try:
             if self._state_failed:

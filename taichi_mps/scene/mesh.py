@@ -134,7 +134,6 @@ def _cross2(u, v):
 def _pairs(blo, bhi, pts, cell):
     """Chunks (simplex indices, point indices) of every point inside each simplex's box
     [blo, bhi] (S, k) -- points (N, k) binned on a grid of side ``cell``."""
-    k = pts.shape[1]
     origin = pts.min(0)
     nb = np.floor((pts.max(0) - origin) / cell).astype(np.int64) + 1
     pbin = np.minimum(np.floor((pts - origin) / cell).astype(np.int64), nb - 1)

@@ -16,8 +16,6 @@ Cost O(simplices x sites within reach of each) -- grows with the surface, not th
 Measured on the development machine (2 cores, CPU backend, f64): ``benchmarks/mesh_sampling.py``
 (README, "Geometry and loads").
 """
-import math
-
 import numpy as np
 import taichi as ti
 
