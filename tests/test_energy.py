@@ -182,3 +182,40 @@ def test_default_method_keeps_the_energy_budget_in_a_coarse_dam_break(tmp_path, 
     assert max(cols["energy_growth"]) <= 0.01
     assert max(cols["speed_ratio"]) <= 2.5
     assert s["removed_particles"] <= 0.005 * s["particles"]["fluid"]
+
+
+def test_removed_particles_keep_their_energy_in_the_budget(tmp_path):
+    """A block falling out of a wall-less domain, every particle removed on its way out: the
+    budget E + E_removed - E0 is the time integrator's own loss and nothing else.  In free fall
+    the symplectic Euler step loses exactly 1/2 m g^2 dt per particle per step, so until the
+    first removal E_change = -1/2 M g^2 dt t, afterwards between that and its value at the
+    first removal (a removed particle keeps the energy it left with), never a jump of the
+    removed particles' energy; the same to round-off with the origin 10 m lower."""
+    from helpers import TINY, cli
+    from taichi_mps.io.probes_csv import read
+
+    text = TINY.replace('[[wall]]\ntype = "tank"\nlo = [0.0, 0.0]\nhi = [0.3, 0.4]\n', "")
+    text = text.replace("end_time = 0.1", "end_time = 0.4").replace("lo = [-0.5, -0.5]", "lo = [-0.5, -0.2]")
+    text += '\n[health]\nlost = "warn"\n'
+    m, g, dt = 1000 * 0.05 ** 2, 9.81, 2e-3
+    runs = []
+    for shift in (0.0, 10.0):
+        t = text if not shift else text.replace("lo = [0.0, 0.0]\nhi = [0.3, 0.3]", "lo = [0.0, 10.0]\nhi = [0.3, 10.3]") \
+            .replace("lo = [-0.5, -0.2]", "lo = [-0.5, 9.8]").replace("hi = [0.8, 1.5]", "hi = [0.8, 11.5]")
+        (tmp_path / f"f{shift:g}.toml").write_text(t)
+        out = tmp_path / f"o{shift:g}"
+        r = cli(str(tmp_path / f"f{shift:g}.toml"), "--out", str(out), "--no-render", "--quiet")
+        rows = read(str(out / "probes.csv"))
+        assert rows["n_fluid"][-1] == 0 and rows["n_removed"][-1] == 36, r.stderr
+        runs.append(rows)
+    rows = runs[0]
+    scale = m * 36 * g * 0.15                        # the block's potential energy above its floor
+    loss = [0.5 * m * n * g * g * dt * t for t, n in zip(rows["t"], [36] * len(rows["t"]))]
+    first = next(k for k, n in enumerate(rows["n_removed"]) if n > 0)
+    for k, ch in enumerate(rows["E_change"]):
+        if k < first:
+            assert ch == pytest.approx(-loss[k], abs=1e-4 * scale), (rows["t"][k], ch, -loss[k])
+        else:
+            assert -loss[k] - 1e-4 * scale <= ch <= -loss[first - 1] + 1e-4 * scale, (rows["t"][k], ch)
+    assert rows["E_removed"][-1] != 0.0 and rows["E_removed"][first - 1] == 0.0
+    assert runs[1]["E_change"] == pytest.approx(rows["E_change"], abs=1e-6 * scale)

@@ -152,7 +152,8 @@ class Outputs:
                "cg_residual": info.solve.residual if info else 0.0,
                "n_fluid": int((snap["kind"] == FLUID).sum()), "n_removed": sim.removed}
         diag = self.budget.measure(snap)
-        row.update({"E_kinetic": diag["kinetic"], "E_potential": diag["potential"], "E_change": diag["change"],
+        row.update({"E_kinetic": diag["kinetic"], "E_potential": diag["potential"], "E_removed": diag["removed"],
+                    "E_change": diag["change"],
                     "energy_growth": diag["growth"], "speed_ratio": diag["speed_ratio"],
                     "close_fraction": diag["close_fraction"], "surface_fraction": diag["surface_fraction"],
                     "spray_fraction": diag["spray_fraction"]})

@@ -4,8 +4,16 @@ Energy (per unit depth in 2D), with m = rho l0^d the mass of a particle:
 
     E_k = sum_i 1/2 m |u_i|^2,    E_p = -sum_i m g . x_i,    E = E_k + E_p   (fluid only)
 
-A gravity-driven flow with fixed walls can only lose mechanical energy: E(t) - E(0) <= 0
-(the numerical scheme may not create any).  ``growth`` is E(t) - E(0) as a fraction of the
+A particle removed from the run (it left the domain or crossed a wall) keeps the energy it
+had when it was removed: its position and velocity are frozen in the state from then on, and
+their sum over the removed particles is ``E_removed``.  The budget is
+
+    E_change = E(t) + E_removed(t) - E(0),
+
+which no removal changes, and which (a difference of potential energies over the same
+particles) does not depend on where the scene's origin is.  A gravity-driven flow with fixed
+walls can only lose mechanical energy: E_change <= 0 (the numerical scheme may not create
+any).  ``growth`` is E(t) - E(0) as a fraction of the
 potential energy the fluid releases when it settles flat in its container,
 
     E_released = M g (z_c0 - z_floor - h/2),   h = N l0^d / A,
@@ -34,7 +42,7 @@ import os
 import numpy as np
 
 from ..mps.weights import lattice_constants
-from ..state import FLUID
+from ..state import FLUID, REMOVED
 from .geometry import _lattice
 
 SPRAY_RATIO = 0.3
@@ -61,6 +69,9 @@ class EnergyBudget:
         self.n0 = lattice_constants(d, self.l0, scene.numerics.re_nd * self.l0).n0
         self.beta = scene.numerics.beta
         fluid = kind0 == FLUID
+        # the particles the run starts with; only fluid is ever removed, so a removed one
+        # among them was fluid (slots past them are unused capacity)
+        self.n_start = len(kind0)
         xf = x0[fluid]
         v = np.zeros_like(xf) if v0 is None else v0[fluid]
         self.e0 = self._kinetic(v) + self._potential(xf)
@@ -110,7 +121,9 @@ class EnergyBudget:
         fluid = snap["kind"] == FLUID
         x, v = snap["x"][fluid], snap["v"][fluid]
         ek, ep = self._kinetic(v), self._potential(x)
-        change = ek + ep - self.e0
+        gone = snap["kind"][: self.n_start] == REMOVED
+        removed = self._kinetic(snap["v"][: self.n_start][gone]) + self._potential(snap["x"][: self.n_start][gone])
+        change = ek + ep + removed - self.e0
         growth = change / self.released if self.released == self.released else float("nan")
         vmax = float(np.sqrt((v * v).sum(1)).max()) if len(v) else 0.0
         n = snap["n"][fluid]
@@ -118,7 +131,8 @@ class EnergyBudget:
         # before the first step the number density has not been computed (all zero)
         known = bool(len(n)) and float(n.max()) > 0.0
         return {
-            "kinetic": ek, "potential": ep, "total": ek + ep, "change": change, "growth": growth,
+            "kinetic": ek, "potential": ep, "removed": removed, "total": ek + ep, "change": change,
+            "growth": growth,
             "speed_ratio": vmax / self.speed_scale if self.speed_scale == self.speed_scale else float("nan"),
             "surface_fraction": float((n < self.beta * self.n0).sum()) / count if known else float("nan"),
             "spray_fraction": float((n < SPRAY_RATIO * self.n0).sum()) / count if known else float("nan"),
