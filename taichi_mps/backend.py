@@ -73,7 +73,7 @@ def init(arch: str = "cpu", precision: str = "f64", quiet: bool = False, **ti_kw
     """Initialise Taichi for taichi_mps.
 
     ``arch`` is one of ``cpu, cuda, vulkan, metal, gpu``; ``precision`` ``f32`` or ``f64``.
-    ``quiet`` silences Taichi's start-up line.  Extra keyword arguments go to ``ti.init``.  A second call with the same arch and
+    ``quiet`` silences Taichi's start-up line and its warnings.  Extra keyword arguments go to ``ti.init``.  A second call with the same arch and
     precision is a no-op; a call with different ones raises :class:`BackendError`, because
     a new ``ti.init`` would silently invalidate every field of every live simulation.
     Returns a dict describing the backend.  A SPIR-V backend (Vulkan, Metal, OpenGL;
@@ -112,6 +112,10 @@ def init(arch: str = "cpu", precision: str = "f64", quiet: bool = False, **ti_kw
         offline_cache_file_path=_cache_dir(),
         log_level=ti.WARN,
     )
+    if quiet:
+        # Taichi's own warnings (e.g. a busy offline-cache lock while other runs compile) are
+        # not the run's: quiet keeps its errors only
+        kwargs["log_level"] = ti.ERROR
     kwargs.update(ti_kwargs)
     _quiet_init(kwargs, quiet)
     device_arch = str(ti.lang.impl.current_cfg().arch).split(".")[-1]

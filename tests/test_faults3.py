@@ -321,6 +321,23 @@ def test_messages_say_what_is_wrong(tmp_path):
     assert "frames and video" not in r.stderr
 
 
+def _signal_when(proc, ready, sig, what, timeout=120.0):
+    """Send ``sig`` to ``proc`` once ``ready()`` holds (fail with ``what`` if it never does
+    within ``timeout`` s; the signal goes anyway); its stderr."""
+    import time
+
+    try:
+        deadline = time.time() + timeout
+        while not ready():
+            if time.time() > deadline:
+                pytest.fail(what)
+            time.sleep(0.05)
+    finally:
+        proc.send_signal(sig)
+        err = proc.communicate(timeout=timeout)[1]
+    return err
+
+
 def test_overwrite_then_sigkill_keeps_the_old_run(tmp_path):
     """Item 11: --overwrite keeps the old run (moved aside in the folder) until the new run has
     ended with its summary; a new run killed outright after its first outputs leaves it whole."""
@@ -328,7 +345,6 @@ def test_overwrite_then_sigkill_keeps_the_old_run(tmp_path):
     import signal
     import subprocess
     import sys
-    import time
 
     from helpers import ROOT
 
@@ -341,18 +357,11 @@ def test_overwrite_then_sigkill_keeps_the_old_run(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "taichi_mps", str(tmp_path / "long.toml"), "--out", str(out),
                              "--overwrite", "--no-render", "--quiet"], env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
-    try:
-        deadline = time.time() + 120
-        while time.time() < deadline:   # the new run's first rows are on disk
-            p = out / "probes.csv"
-            if p.exists() and p.read_text() != old and len(p.read_text().splitlines()) > 3:
-                break
-            time.sleep(0.2)
-        else:
-            pytest.fail("the new run wrote no rows")
-    finally:
-        proc.send_signal(signal.SIGKILL)
-        proc.wait()
+    def new_rows():    # the new run's first rows are on disk
+        p = out / "probes.csv"
+        return p.exists() and p.read_text() != old and len(p.read_text().splitlines()) > 3
+
+    _signal_when(proc, new_rows, signal.SIGKILL, "the new run wrote no rows")
     aside = [d for d in out.iterdir() if d.name.startswith(".replaced-")]
     assert len(aside) == 1 and (aside[0] / "probes.csv").read_text() == old
     assert summary(out)["status"] == "running"      # item 16: the killed run's own summary
@@ -414,7 +423,6 @@ def test_render_swaps_frames_and_video_in_together(tmp_path):
     import signal
     import subprocess
     import sys
-    import time
 
     from helpers import ROOT
 
@@ -435,18 +443,11 @@ def test_render_swaps_frames_and_video_in_together(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "taichi_mps", "render", str(out), "--renderer", "raster",
                              "--color-by", "speed"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             text=True)
-    try:
-        deadline = time.time() + 120
-        while time.time() < deadline:   # some of the new frames are written
-            staged = [d for d in out.iterdir() if d.name.startswith("frames.new-")]
-            if staged and len(list(staged[0].glob("frame_*.png"))) >= 5:
-                break
-            time.sleep(0.05)
-        else:
-            pytest.fail("render wrote no new frames")
-    finally:
-        proc.send_signal(signal.SIGINT)
-        err = proc.communicate(timeout=120)[1]
+    def new_frames():  # some of the new frames are written
+        staged = [d for d in out.iterdir() if d.name.startswith("frames.new-")]
+        return bool(staged) and len(list(staged[0].glob("frame_*.png"))) >= 5
+
+    err = _signal_when(proc, new_frames, signal.SIGINT, "render wrote no new frames")
     assert proc.returncode == 130, err
     assert _frames_and_video(out) == before
     assert not [p for p in out.iterdir() if ".new-" in p.name or ".part" in p.name]
