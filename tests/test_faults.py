@@ -343,7 +343,7 @@ def test_memory_guard_counts_the_grid(tmp_path, f64, monkeypatch):
     from taichi_mps.scene.schema import load_scene
 
     scene = load_scene(str(tiny(tmp_path)), ["domain.hi=[1500.0,1500.0]"])
-    monkeypatch.setattr(runner, "available_memory", lambda: 2**30 // 2)
+    monkeypatch.setattr(runner.backend, "available_memory", lambda: 2**30 // 2)
     with pytest.raises(RunError, match="neighbour grid of"):
         runner.check_memory(scene, count_particles(scene), solver_params(scene))
     small = load_scene(str(tiny(tmp_path)))

@@ -336,13 +336,9 @@ def check_memory(scene, n, params):
     cur = backend.current()
     pre = params.resolved_preconditioner(cur["device_arch"], n)
     need = estimate_bytes(n, scene.particles.dim, params, cur["precision"], shape, pre)
-    avail = available_memory()
+    avail = backend.available_memory()
     if avail is not None and need > 0.9 * avail:
         raise RunError(f"{scene.source_path or scene.name}: {n:,} particles and a neighbour grid of {cells:,} "
                        f"cells need about {need / 2**30:.1f} GiB of memory, {avail / 2**30:.1f} GiB is "
                        f"available; use a coarser particles.l0, a smaller [domain], or "
                        f"numerics.pair_weights = false")
-
-
-def available_memory():
-    return backend.available_memory()

@@ -216,11 +216,12 @@ class Simulation:
         if need > self.nlist.max_entries:
             import warnings
 
-            memory.check_growth("neighbour list", memory.list_bytes(int(need * 1.25) + 64 - self.nlist.max_entries,
+            grow = int(need * 1.25) + 64
+            memory.check_growth("neighbour list", memory.list_bytes(grow - self.nlist.max_entries,
                                                                      self.params.pair_weights, self.precision))
             warnings.warn(f"neighbour list grown from {self.nlist.max_entries} to {int(need * 1.25)} "
                           f"entries (particles crowded beyond the reserve); kernels recompile once")
-            self._make_workers(int(need * 1.25) + 64)
+            self._make_workers(grow)
             self.nlist.build()
 
     # ---- time step -----------------------------------------------------------------------
