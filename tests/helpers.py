@@ -101,12 +101,12 @@ def lattice(dim, side):
     return np.stack(np.meshgrid(*[np.arange(side)] * dim, indexing="ij"), -1).reshape(-1, dim)
 
 
-def pressured_sim(x, kind, params, p, surface):
+def pressured_sim(x, kind, params, p, surface, loads=False):
     """A Simulation of particles ``x`` (kinds ``kind``) in the box [-1, 2]^d with neighbours
     built, pressures ``p`` and the PPE's free-surface flags ``surface`` set as a solve would
     leave them: for testing what reads them (pressure force, wall forces)."""
     dim = x.shape[1]
-    sim = Simulation(x, kind, params, [-1.0] * dim, [2.0] * dim)
+    sim = Simulation(x, kind, params, [-1.0] * dim, [2.0] * dim, loads=loads)
     sim.rebuild_neighbours()
     sim.state.p.from_numpy(p)
     f = np.zeros(sim.state.capacity, np.int32)

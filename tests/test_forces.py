@@ -80,7 +80,8 @@ def test_buoyancy_of_a_submerged_sphere_mesh(f64, tmp_path):
 
 def test_forces_csv_summary_and_plots_of_a_run(tmp_path):
     """A named solid's loads are written every output interval and summarised; a settled
-    tank's side wall carries 1/2 rho g H^2 within 5% at H/l0 = 10."""
+    tank's side wall carries 1/2 rho g H^2 within 5% at H/l0 = 10; the momentum balance is
+    in summary.json."""
     label, raw, depth, refs = _case("2D tank walls")
     text = _toml(dict(raw, run={"end_time": 1.0, "output_interval": 0.05}))
     scene = tmp_path / "tank.toml"
@@ -93,7 +94,8 @@ def test_forces_csv_summary_and_plots_of_a_run(tmp_path):
     head = (out / "forces.csv").read_text().splitlines()[0]
     assert head == "t,name,Fx,Fy,Mz"
     left = data["left"]
-    assert len(left["t"]) == 21 and left["t"][0] == 0.0
+    # one row per interval, at its end: the interval's mean load
+    assert len(left["t"]) == 20 and left["t"][0] == pytest.approx(0.05)
     late = np.array(left["t"]) >= 0.5
     assert np.mean(np.array(left["Fx"])[late]) == pytest.approx(-0.5 * 1000 * 9.81 * depth ** 2, rel=0.05)
     s = summary(out)["forces"]
@@ -101,6 +103,13 @@ def test_forces_csv_summary_and_plots_of_a_run(tmp_path):
     assert s["left"]["final"]["Fx"] == left["Fx"][-1]
     assert abs(s["left"]["peak"]["Fx"]) == max(abs(v) for v in left["Fx"])
     assert (out / "plots" / "forces_left.png").is_file()
+    bal = summary(out)["momentum"]
+    assert bal["t"] == pytest.approx(1.0) and len(bal["residual"]) == 2
+    # every wall is named here: the rows' mean loads times their intervals add up to the
+    # impulse of the balance
+    booked = sum(0.05 * np.array(cols["Fy"]).sum() for cols in data.values())
+    assert booked == pytest.approx(bal["solids_impulse"][1], rel=1e-9)
+    assert bal["residual"][1] == pytest.approx(bal["change"][1] - bal["gravity_impulse"][1] + booked, rel=1e-9)
 
 
 def _toml(raw, prefix=""):
@@ -149,10 +158,10 @@ def test_moment_about_needs_a_name_and_names_are_unique():
 
 @pytest.mark.parametrize("dim", [2, 3])
 def test_wall_forces_against_brute_force(dim, f64):
-    """Every wall particle's force (solver/forces.py) against an independent all-pairs numpy
-    sum, f_j = l0^d/n0 sum_i (p_i + p_j) M_i r_ij w_ij / |r_ij|^2, on a jittered fluid block
-    over a wall, random pressures and random free-surface flags: M_i = (C_i/n0)^-1 where the
-    guard admits it, else d I."""
+    """Every wall particle's pressure force (solver/reaction.py) against an independent
+    all-pairs numpy sum, f_j = l0^d/n0 sum_i (p_i + p_j) M_i r_ij w_ij / |r_ij|^2 (the pair part
+    of fluid i's gradient), on a jittered fluid block over a wall, random pressures and random
+    free-surface flags: M_i = (C_i/n0)^-1 where the guard admits it, else d I."""
     from taichi_mps.mps.weights import lattice_constants
     from taichi_mps.solver.params import SolverParams
     from taichi_mps.state import FLUID, WALL
@@ -168,7 +177,7 @@ def test_wall_forces_against_brute_force(dim, f64):
     p = SolverParams(dim=dim, l0=l0, nu=0.0)
     pv = rng.uniform(0.0, 1000.0, len(x))
     flags = (rng.uniform(size=len(x)) < 0.5) & (kind == FLUID)
-    sim = pressured_sim(x, kind, p, pv, flags)
+    sim = pressured_sim(x, kind, p, pv, flags, loads=True)
     got = sim.wall_forces()[:len(x)]
     sim.release()
 

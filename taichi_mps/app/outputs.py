@@ -15,7 +15,7 @@ from ..io import checkpoint as ckpt
 from ..io import forces_csv, probes_csv
 from ..io.vtk import read_pvd, write_pvd, write_vtp
 from ..scene.energy import EnergyBudget
-from ..scene.loads import SolidLoads
+from ..scene.loads import MomentumBalance, SolidLoads
 from ..scene.probes import make_probes
 from ..scene.schema import scene_to_dict
 from ..state import FLUID, Kind
@@ -68,6 +68,9 @@ class Outputs:
         self.forces = (forces_csv.ForceTable(rundir.join("forces.csv"), self.loads.columns())
                        if self.loads else None)
         self.force_stats = {}
+        # the fluid's momentum against gravity and every solid's impulse (runs that book loads)
+        self.balance = MomentumBalance(scene, built.x, built.kind, built.v) if self.loads else None
+        self.momentum = None
         self.last_checkpoint = None   # the newest checkpoint written (or resumed from)
         self.snapshots = []
         self.frames = 0
@@ -162,11 +165,14 @@ class Outputs:
         self.table.add(row)
         self._track(diag, sim.time)
         if self.forces is not None:
-            for load in self.loads.measure(snap["x"], sim.wall_forces()):
-                values = list(load.force) + list(load.moment)
-                self.forces.add(sim.time, load.name, values)
-                self._track_load(load.name, sim.time, values)
-            self.forces.flush()
+            impulse, span = sim.take_impulse()
+            if span > 0.0:  # the loads of the interval that ends here (none at the start)
+                for load in self.loads.measure(snap["x"], impulse / span):
+                    values = list(load.force) + list(load.moment)
+                    self.forces.add(sim.time, load.name, values)
+                    self._track_load(load.name, sim.time, values)
+                self.forces.flush()
+                self._track_momentum(self.balance.measure(snap, sim.time, sim.impulse_total), sim.time)
         if self.on_row is not None:
             self.on_row(diag)
 
@@ -188,6 +194,12 @@ class Outputs:
         for c, v in zip(cols, values):
             if v == v and (c not in st["peak"] or abs(v) > abs(st["peak"][c])):
                 st["peak"][c], st["t_peak"][c] = float(v), float(t)
+
+    def _track_momentum(self, bal, t):
+        worst = self.momentum["max_fraction"] if self.momentum else None
+        self.momentum = dict(bal, t=t, max_fraction=worst, t_max_fraction=(self.momentum or {}).get("t_max_fraction"))
+        if bal["fraction"] == bal["fraction"] and (worst is None or bal["fraction"] > worst):
+            self.momentum["max_fraction"], self.momentum["t_max_fraction"] = bal["fraction"], t
 
     def forces_summary(self):
         """summary.json's ``forces``: per named solid its moment point, the last row and the
@@ -257,6 +269,8 @@ def summary(scene, sim, outputs, *, status, reason, counts, wall, rate, cg_max, 
         "energy": outputs.energy,
         # loads on the named solids (forces.csv; taichi_mps.scene.loads)
         "forces": outputs.forces_summary(),
+        # the fluid's momentum balance against gravity and the solids' impulse (scene.loads)
+        "momentum": outputs.momentum,
         "config": scene_to_dict(scene),
         "resumed_from": resumed_from,
     }

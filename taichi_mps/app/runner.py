@@ -114,7 +114,8 @@ class Runner:
         self.built = build(scene, warn=self._warn, check=check_memory)
         self.params = self.built.params
         x, kind, v = self.built.x, self.built.kind, self.built.v
-        self.sim = Simulation(x, kind, self.params, scene.domain.lo, scene.domain.hi, v=v, solids=self.built.regions)
+        self.sim = Simulation(x, kind, self.params, scene.domain.lo, scene.domain.hi, v=v, solids=self.built.regions,
+                              loads=books_loads(scene))
         self.fingerprint = fingerprint(scene, len(x))
         if renderer is None and renderer_factory is not None:
             renderer = renderer_factory(self.sim.state.capacity)
@@ -328,6 +329,11 @@ def run_quiet(scene, out_dir):
     return Runner(scene, out_dir, quiet=True, overwrite=True).execute()
 
 
+def books_loads(scene) -> bool:
+    """A run books the loads of its solids when one is named (forces.csv)."""
+    return any(w.name for w in scene.wall)
+
+
 def check_memory(scene, n, params):
     """Refuse a scene whose particles, neighbour list, grid and preconditioner will not fit
     in memory (:func:`taichi_mps.solver.memory.estimate_bytes`)."""
@@ -335,7 +341,7 @@ def check_memory(scene, n, params):
     cells = math.prod(shape)
     cur = backend.current()
     pre = params.resolved_preconditioner(cur["device_arch"], n)
-    need = estimate_bytes(n, scene.particles.dim, params, cur["precision"], shape, pre)
+    need = estimate_bytes(n, scene.particles.dim, params, cur["precision"], shape, pre, books_loads(scene))
     avail = backend.available_memory()
     if avail is not None and need > 0.9 * avail:
         raise RunError(f"{scene.source_path or scene.name}: {n:,} particles and a neighbour grid of {cells:,} "

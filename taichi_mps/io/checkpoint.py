@@ -23,15 +23,18 @@ class CheckpointError(ValueError):
 
 # the particle arrays; every other entry of a state dict is a scalar stored as extra_<key>
 ARRAYS = ("x", "v", "p", "kind")
+# arrays a state dict may hold: the solids' impulse of the interval under way (a run with loads)
+OPTIONAL_ARRAYS = ("impulse",)
 
 
 def save(path, state: dict, extra: dict):
     """Write ``state`` (a simulation's ``state_dict()``: arrays x, v, p, kind, the time, the
     step and counters) and ``extra`` (the run's own counters) to ``path``."""
     buf = io.BytesIO()
-    scalars = {k: v for k, v in state.items() if k not in ARRAYS + ("time", "steps")}
+    arrays = ARRAYS + tuple(k for k in OPTIONAL_ARRAYS if k in state)
+    scalars = {k: v for k, v in state.items() if k not in arrays + ("time", "steps")}
     scalars.update(extra)
-    np.savez_compressed(buf, format=FORMAT, **{k: state[k] for k in ARRAYS},
+    np.savez_compressed(buf, format=FORMAT, **{k: state[k] for k in arrays},
                         time=np.float64(state["time"]), steps=np.int64(state["steps"]),
                         **{f"extra_{k}": np.asarray(v) for k, v in scalars.items()})
     write_bytes(path, buf.getvalue())
@@ -57,7 +60,7 @@ def load(path) -> dict:
     for k in [k for k in out if k.startswith("extra_")]:
         out[k[len("extra_"):]] = out.pop(k).item()
     n = len(out["x"])
-    if any(len(out[k]) != n for k in ARRAYS):
+    if any(len(out[k]) != n for k in ARRAYS + OPTIONAL_ARRAYS if k in out):
         raise CheckpointError(f"{path}: the particle arrays differ in length")
     _check_contents(path, out)
     return out
@@ -71,7 +74,7 @@ def _check_contents(path, out):
     if not (kind == FLUID).any():
         raise CheckpointError(f"{path}: no fluid particle left")
     alive = kind != REMOVED
-    for k in ("x", "v", "p"):
+    for k in ("x", "v", "p") + tuple(k for k in OPTIONAL_ARRAYS if k in out):
         a = np.asarray(out[k], float)
         if not np.isfinite(a[alive]).all():
             raise CheckpointError(f"{path}: non-finite {k} of a particle")

@@ -297,12 +297,31 @@ def pressure_gradient(nb: ti.template(), i, p: ti.template(), re, n0, mask: ti.t
     surface's top particle (p = 0) sees half its neighbourhood, so the standard form gives it
     half the pressure gradient below it and the column below rises by about rho g l0 / 2.
     """
+    g, _M = pressure_gradient_terms(nb, i, p, re, n0, mask, corrected, guard)
+    return g
+
+
+@ti.func
+def pressure_gradient_terms(nb: ti.template(), i, p: ti.template(), re, n0, mask: ti.template(),
+                            corrected: ti.template(), guard):
+    """(<grad p>_i, M_i) of :func:`pressure_gradient`."""
     d = ti.static(nb.dim)
     p_hat = neighbourhood_min(nb, i, p, re, mask)
     acc = ti.Struct(g=ti.Vector.zero(float, d), C=ti.Matrix.zero(float, d, d))
     nb.for_each_neighbour(i, nb.state.x[i], re, mask, ti.static(_pgrad_body(p, p_hat, re, corrected)), acc)
     M = force_matrix_of(acc.C, n0, corrected, guard)
-    return M @ acc.g / n0
+    return M @ acc.g / n0, M
+
+
+@ti.func
+def pressure_pair_term(M_i: ti.template(), p_i, p_j, rij, r, re, n0):
+    """The pair part of :func:`pressure_gradient`: with S_i = (1/n0) sum_j M_i r_ij w_ij / |r_ij|^2,
+
+        <grad p>_i = sum_j T_ij - N_i,   T_ij = (p_i + p_j) M_i r_ij w_ij / (n0 |r_ij|^2),   N_i = (p_i + p-hat_i) S_i;
+
+    S_i vanishes where i's neighbourhood is complete, and with M = d I (the standard form)
+    T_ij = -T_ji: the antisymmetric CMPS pair force (Khayyer & Gotoh 2008, Coastal Eng. 55)."""
+    return (p_i + p_j) * (weight(r, re) / (n0 * r * r)) * (M_i @ rij)
 
 
 @ti.func

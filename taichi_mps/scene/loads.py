@@ -1,17 +1,28 @@
-"""Forces and moments on the named solids of a scene, from the per-particle wall forces.
+"""Forces and moments on the named solids of a scene, and the fluid's momentum balance.
 
-The solver gives the pressure force f_j on every wall particle (:mod:`taichi_mps.solver.forces`,
-the reaction of the pair momentum the fluid exchanges with it).  A named ``[[wall]]`` entry
-S gets
+The solver books the impulse J_j every wall and dummy particle receives from the fluid over an
+output interval T (:mod:`taichi_mps.solver.reaction`: the reaction of every momentum the
+step exchanges with it).  With f_j = J_j / T, a named ``[[wall]]`` entry S gets
 
     F_S = sum_{j in S} f_j,        M_S = sum_{j in S} (r_j - c_S) x f_j
 
-with c_S its ``moment_about`` point (default the origin).  In 2D F is per metre of depth
-and M is the moment about the z axis, M_z = (x - c_x) F_y - (y - c_y) F_x.
+with c_S its ``moment_about`` point (default the origin): the interval's mean load.  In 2D F is
+per metre of depth and M is the moment about the z axis, M_z = (x - c_x) F_y - (y - c_y) F_x.
+
+The momentum balance (:class:`MomentumBalance`) checks the loads against the flow: with P the
+fluid's momentum (a removed particle keeps the momentum it had when removed), M its mass and
+J the impulse all solids received since the start,
+
+    residual = P(t) - P(0) - M g t + J(t),
+
+zero to round-off when the fluid's internal forces cancel in pairs; the default's corrected
+pressure force does not cancel between fluid pairs, and the residual is its measure.
 """
 from typing import List, NamedTuple
 
 import numpy as np
+
+from ..state import FLUID, REMOVED
 
 
 class Load(NamedTuple):
@@ -58,3 +69,30 @@ class SolidLoads:
                 moment = np.array([(arm[:, 0] * fj[:, 1] - arm[:, 1] * fj[:, 0]).sum()])
             out.append(Load(name, force, moment))
         return out
+
+
+class MomentumBalance:
+    """The fluid's momentum against gravity and the solids' impulse, from snapshots."""
+
+    def __init__(self, scene, x0, kind0, v0=None):
+        d = scene.particles.dim
+        self.m = scene.physics.rho * scene.particles.l0 ** d
+        g = scene.physics.gravity or [0.0] * (d - 1) + [-9.81]
+        self.g = np.asarray(g, np.float64)
+        fluid = np.asarray(kind0) == FLUID
+        self.n_start = len(kind0)
+        self.mass = self.m * int(fluid.sum())
+        self.p0 = self.m * (np.zeros((int(fluid.sum()), d)) if v0 is None else np.asarray(v0)[fluid]).sum(axis=0)
+
+    def measure(self, snap, t, solids_impulse) -> dict:
+        """The balance at time ``t`` (vectors as lists; ``fraction``: |residual| / (M |g| t))."""
+        kind = snap["kind"][: self.n_start]
+        moving = (kind == FLUID) | (kind == REMOVED)  # only fluid is ever removed
+        p = self.m * np.asarray(snap["v"][: self.n_start][moving], np.float64).sum(axis=0)
+        change = p - self.p0
+        gravity = self.mass * self.g * t
+        residual = change - gravity + np.asarray(solids_impulse, np.float64)
+        scale = self.mass * float(np.linalg.norm(self.g)) * t
+        return {"change": change.tolist(), "gravity_impulse": gravity.tolist(),
+                "solids_impulse": list(map(float, solids_impulse)), "residual": residual.tolist(),
+                "fraction": float(np.linalg.norm(residual) / scale) if scale > 0 else float("nan")}

@@ -15,6 +15,8 @@ neighbour-list and coarse-band capacities from here), field by field:
   occupied cells ``n_coarse`` taken as twice the cells the particles would fill packed
   (a flow half fills the cells it reaches) and the bandwidth ``bw`` bounded by the grid's
   narrow directions (a row in 2D, a plane in 3D);
+* with loads booked (named solids): the reaction's impulse and step vectors, each fluid
+  particle's force matrix M_i (``2 d + d^2`` reals a particle);
 * on the host: the built particle arrays and one snapshot copy (``to_numpy``) of them, and
   the runtime's own ``RUNTIME_BYTES`` (compiled kernels, allocator pools; measured: 55-60 MB
   at any size on the CPU backend).
@@ -79,21 +81,25 @@ def band_estimate(n: int, dim: int, params, grid_shape) -> int:
     return max(initial_band(n), n_coarse * (bw + 1))
 
 
-def estimate_bytes(n: int, dim: int, params, precision: str, grid_shape, preconditioner: str) -> int:
+def estimate_bytes(n: int, dim: int, params, precision: str, grid_shape, preconditioner: str,
+                   loads: bool = False) -> int:
     """Bytes a run of ``n`` particles on a grid of ``grid_shape`` cells needs: fields (the
     two-level band as the flow will need it) and host copies, with a 15% margin
-    (``preconditioner``: the one the run resolves)."""
+    (``preconditioner``: the one the run resolves; ``loads``: it books loads)."""
     cells = math.prod(grid_shape)
-    fields = field_bytes(n, dim, params, precision, cells, preconditioner)
+    fields = field_bytes(n, dim, params, precision, cells, preconditioner, loads)
     if preconditioner == "twolevel":
         fields += (band_estimate(n, dim, params, grid_shape) - initial_band(n)) * real_bytes(precision)
     return int(MARGIN * (fields + n * HOST_REALS_PER_PARTICLE[dim] * 8 + RUNTIME_BYTES))
 
 
-def field_bytes(n: int, dim: int, params, precision: str, cells: int, preconditioner: str) -> int:
+def field_bytes(n: int, dim: int, params, precision: str, cells: int, preconditioner: str,
+                loads: bool = False) -> int:
     """Bytes of the Taichi fields a simulation of ``n`` particles allocates at its start."""
     r = real_bytes(precision)
     fields = n * (REALS_PER_PARTICLE[dim] * r + PER_PARTICLE_INTS)
+    if loads:
+        fields += n * (2 * dim + dim * dim) * r
     fields += list_bytes(list_entries(n, dim, params.l0, params.re_max + params.skin), params.pair_weights,
                          precision)
     fields += GRID_BYTES_PER_CELL * cells

@@ -27,7 +27,7 @@ from ..search.nlist import NeighbourList
 from ..state import FLUID, WALL, ParticleState
 from . import memory
 from .collision import DynamicCollision
-from .forces import WallForces
+from .reaction import Reaction
 from .health import HealthCheck, HealthReport
 from .params import SolverParams
 from .pressure import PressureSystem
@@ -71,10 +71,9 @@ class Workers:
     kernels: StepKernels
     shifting: Optional[Shifting] = None
     collision: Optional[DynamicCollision] = None
-    forces: Optional[WallForces] = None  # made on the first wall_forces() call
 
     def release(self):
-        for obj in (self.forces, self.collision, self.shifting, self.kernels, self.ppe, self.nlist):
+        for obj in (self.collision, self.shifting, self.kernels, self.ppe, self.nlist):
             if obj is not None:
                 obj.release()
 
@@ -87,9 +86,10 @@ class Simulation:
     """
 
     def __init__(self, x, kind, params: SolverParams, domain_lo, domain_hi, v=None, capacity=None,
-                 solids=()):
+                 solids=(), loads=False):
         """``solids``: wall regions (outer_lo, outer_hi, hollow_lo, hollow_hi) inside which a
-        fluid particle has leaked through a wall; it is then removed and counted."""
+        fluid particle has leaked through a wall; it is then removed and counted.  ``loads``:
+        book what the fluid exchanges with every wall and dummy particle (:meth:`take_impulse`)."""
         backend.current()  # init() must have run
         x = np.asarray(x, np.float64)
         if x.ndim != 2 or x.shape[1] != params.dim:
@@ -107,6 +107,9 @@ class Simulation:
         self.list_builds = 0
         self._list_valid = False
         self.grid = NeighbourGrid(self.state, domain_lo, domain_hi, self.radius)
+        self.reaction = Reaction(self.state, params) if loads else None
+        self.impulse_since = 0.0  # the time the reaction's interval began
+        self.impulse_total = np.zeros(self.dim)  # what all solids received, over the intervals taken
         # Room for every neighbour within the list radius at 1.5x the ideal lattice's count
         # (2x in 2D, where it is cheap); a denser crowd grows the list (see _build_list).
         self.workers = None
@@ -133,7 +136,7 @@ class Simulation:
             self.workers.release()
         nlist = NeighbourList(self.state, self.grid, self.radius, entries)
         ppe = PressureSystem(self.state, self.grid, nlist, p, store_weights=p.pair_weights)
-        self.workers = Workers(nlist=nlist, ppe=ppe, kernels=StepKernels(self.state, nlist, p),
+        self.workers = Workers(nlist=nlist, ppe=ppe, kernels=StepKernels(self.state, nlist, p, self.reaction),
                                shifting=Shifting(self.state, nlist, ppe.surface, p) if p.shifting else None,
                                collision=(DynamicCollision(self.state, nlist, p)
                                           if p.collision and p.collision_model == "dynamic" else None))
@@ -280,6 +283,8 @@ class Simulation:
         dt = self.choose_dt() if dt is None else float(dt)
         mark = self._marker(timer) or _no_mark
         self.undo_buffer.save()
+        if self.reaction is not None:
+            self.reaction.commit()  # the previous step was accepted
         self._saved = (self.time, self.steps, self.removed, self.cg_iterations_total, self.unconverged, self.last)
         removed = self.refresh_neighbours()
         mark("grid")
@@ -326,6 +331,8 @@ class Simulation:
         if self._saved is None:
             raise RuntimeError("no step to undo")
         self.undo_buffer.restore()
+        if self.reaction is not None:
+            self.reaction.discard()
         self.invalidate_neighbours()
         (self.time, self.steps, self.removed, self.cg_iterations_total, self.unconverged,
          self.last) = self._saved
@@ -355,6 +362,10 @@ class Simulation:
         out = {k: snap[k] for k in ("x", "v", "p", "kind")}
         out.update(time=self.time, steps=self.steps, removed=self.removed,
                    cg_total=self.cg_iterations_total, unconverged=self.unconverged, list_builds=self.list_builds)
+        if self.reaction is not None:
+            self.reaction.commit()
+            out.update(impulse=self.reaction.impulse.to_numpy(), impulse_since=self.impulse_since,
+                       impulse_total=",".join(repr(float(c)) for c in self.impulse_total))
         return out
 
     def load_state_dict(self, d: dict):
@@ -376,6 +387,14 @@ class Simulation:
         self.unconverged = int(d.get("unconverged", 0))
         # cumulative like the steps (a checkpoint of an older version has none: from here on)
         self.list_builds = int(d.get("list_builds", self.list_builds))
+        if self.reaction is not None:
+            # a checkpoint of a run without loads (or an older one): the interval starts here
+            imp = d.get("impulse")
+            self.reaction.load(np.zeros((st.capacity, st.dim)) if imp is None else np.asarray(imp))
+            self.impulse_since = float(d.get("impulse_since", self.time)) if imp is not None else self.time
+            total = str(d.get("impulse_total", "") or "")
+            self.impulse_total = (np.array([float(c) for c in total.split(",")]) if total and imp is not None
+                                  else np.zeros(self.dim))
         self.last = None
         self._saved = None
         self.invalidate_neighbours()
@@ -384,19 +403,36 @@ class Simulation:
     def to_numpy(self) -> dict:
         return self.state.to_numpy()
 
+    def take_impulse(self):
+        """(impulse, interval): what every wall and dummy particle received from the fluid
+        since the last call (or the start), (capacity, dim) numpy in N s, and that interval's
+        length in s (:mod:`.reaction`).  Needs ``loads=True``."""
+        self._need_reaction()
+        out = self.reaction.take(), self.time - self.impulse_since
+        self.impulse_since = self.time
+        self.impulse_total = self.impulse_total + out[0].astype(np.float64).sum(axis=0)
+        return out
+
     def wall_forces(self):
-        """The fluid's pressure force on every wall particle now, (capacity, dim) numpy
-        (:mod:`.forces`; zero rows for other particles).  The list is refreshed first
-        exactly as the next step would refresh it, so asking does not change the run."""
+        """The pressure force the fluid exerts on every wall particle now, as the next step's
+        correction would book it (:mod:`.reaction`), (capacity, dim) numpy, zero rows for other
+        particles; no step is taken.  The list is refreshed first exactly as the next step would
+        refresh it, so asking does not change the run.  Needs ``loads=True``."""
+        self._need_reaction()
         self.removed += self.refresh_neighbours()
-        w = self.workers
-        if w.forces is None:
-            w.forces = WallForces(self.state, w.nlist, self.params)
-        w.forces.compute()
-        return w.forces.f.to_numpy()
+        self.reaction.commit()
+        self.workers.kernels.pressure_reaction_now()
+        out = self.reaction.step.to_numpy()
+        self.reaction.discard()
+        return out
+
+    def _need_reaction(self):
+        if self.reaction is None:
+            raise RuntimeError("this simulation books no loads (made without loads=True)")
 
     def release(self):
         """Free every field now (also done when the object is garbage-collected)."""
-        for obj in (self.pcg, self.coarse, self.workers, self.health, self.undo_buffer, self.grid, self.state):
+        for obj in (self.pcg, self.coarse, self.workers, self.health, self.undo_buffer, self.reaction, self.grid,
+                    self.state):
             if obj is not None:
                 obj.release()

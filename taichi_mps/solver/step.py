@@ -11,22 +11,29 @@ Nakaza §2(2)).  The :class:`~taichi_mps.solver.simulation.Simulation` calls the
 7. the dynamic particle collision (:mod:`.collision`), with ``collision_model = "dynamic"``
 8. particle shifting (:mod:`.shifting`), when ``numerics.shifting`` is on
 
-Only FLUID particles move; walls and dummies are fixed (zero velocity, no-slip).
+Only FLUID particles move; walls and dummies are fixed (zero velocity, no-slip).  With a
+:class:`~.reaction.Reaction`, the kernels that couple the fluid to walls and dummies also book,
+from the same state, the reaction of every pair term at the wall or dummy particle
+(:mod:`.reaction`).
 """
 import taichi as ti
 
 from .. import backend
 from ..mps import operators
+from ..mps.weights import weight
 from ..state import FLUID, M_ALL, M_DUMMY, M_FLUID, M_SOLVE, M_WALL, REMOVED, WALL
 from .collision import normal_impulse
 
 
 @ti.data_oriented
 class StepKernels(backend.FieldOwner):
-    def __init__(self, state, nb, p):
+    def __init__(self, state, nb, p, reaction=None):
         """``nb`` -- the Verlet list, or the grid itself -- serves every neighbour loop;
-        its radius covers every one used here."""
+        its radius covers every one used here.  ``reaction``: a :class:`~.reaction.Reaction`
+        to book the solids' loads in (none: not booked)."""
         self.state = state
+        self.reaction = reaction
+        self.track = reaction is not None
         self.nb = nb
         self.dim = state.dim
         self.capacity = state.capacity
@@ -58,6 +65,11 @@ class StepKernels(backend.FieldOwner):
         if self.adjoint_force:
             self.minv = ti.Matrix.field(self.dim, self.dim, float)
             fb.dense(ti.i, self.capacity).place(self.minv)
+        self.plain_force = not (self.symmetric_force or self.adjoint_force)
+        if self.track and self.plain_force:
+            # each fluid particle's M_i, for the pair terms it exchanges with the walls
+            self.force_m = ti.Matrix.field(self.dim, self.dim, float)
+            fb.dense(ti.i, self.capacity).place(self.force_m)
         self.vmax = ti.field(float)
         fb.place(self.vmax)
         self._close_fields()
@@ -72,6 +84,13 @@ class StepKernels(backend.FieldOwner):
                     a += self.nu * operators.laplacian(self.nb, i, self.state.v, self.re_lap,
                                                        self.n0_lap, self.lam_lap, M_ALL)
                 self.acc[i] = a
+        if ti.static(self.track and self.nu > 0.0):
+            # the reaction of the viscous pair terms: m nu 2d/(lambda n0) (u_i - u_j) w_ij dt
+            for j in range(self.capacity):
+                if self.reaction.is_solid(j):
+                    lap = operators.laplacian(self.nb, j, self.state.v, self.re_lap, self.n0_lap, self.lam_lap,
+                                              M_FLUID)
+                    self.reaction.step[j] += (dt * self.reaction.mass * self.nu) * lap
         for i in range(self.capacity):
             if self.state.kind[i] == FLUID:
                 self.state.v[i] += dt * self.acc[i]
@@ -102,6 +121,28 @@ class StepKernels(backend.FieldOwner):
                 dv = acc.dv
             self.acc[i] = dv
 
+    def _collision_reaction_body(self):
+        dist = self.coll_dist
+        e = self.restitution
+        m = self.reaction.mass if self.track else 0.0
+
+        @ti.func
+        def body(j, i, rji, r, acc: ti.template()):
+            if r < dist:
+                # fluid i's impulse from j, as _collision_body computes it (n_ij = -r_ji / r)
+                du, _ = normal_impulse(self.state, i, j, -rji / r, 1.0 + e)
+                acc.J -= m * du
+        return body
+
+    @ti.kernel
+    def _collision_reaction(self):
+        for j in range(self.capacity):
+            if self.reaction.is_solid(j):
+                acc = ti.Struct(J=ti.Vector.zero(float, self.dim))
+                self.nb.for_each_neighbour(j, self.state.x[j], self.coll_dist, M_FLUID,
+                                           ti.static(self._collision_reaction_body()), acc)
+                self.reaction.step[j] += acc.J
+
     @ti.kernel
     def _apply_collision(self, dt: float):
         for i in range(self.capacity):
@@ -117,6 +158,8 @@ class StepKernels(backend.FieldOwner):
 
         with m_j/(m_i + m_j) = 1/2 for fluid neighbours and 1 for walls (fixed, infinite mass)."""
         self._pair_collision()
+        if self.track:
+            self._collision_reaction()
         self._apply_collision(dt)
 
     @ti.kernel
@@ -139,6 +182,26 @@ class StepKernels(backend.FieldOwner):
         """u' = -dt/rho grad p (standard eq. (1), corrected eq. (17), both with p-hat, the
         antisymmetric CMPS form, or minus the adjoint of the source's divergence); u = u* + u';
         r = r* + dt u'."""
+        self._pressure_acceleration()
+        if ti.static(self.track):
+            self._book_pressure(dt * self.reaction.volume)
+        for i in range(self.capacity):
+            if self.state.kind[i] == FLUID:
+                du = dt * self.acc[i]
+                self.state.v[i] += du
+                self.state.x[i] += dt * du
+
+    @ti.kernel
+    def pressure_reaction_now(self):
+        """The pressure force the fluid exerts on every wall particle in the current state, as
+        the next correction would book it per unit time, into ``reaction.step`` (nothing moves;
+        the reaction must hold no step's impulse)."""
+        self._pressure_acceleration()
+        self._book_pressure(self.reaction.volume)
+
+    @ti.func
+    def _pressure_acceleration(self):
+        """acc = -grad p / rho over the fluid (with what the reaction's booking needs)."""
         if ti.static(self.symmetric_force):
             for i in range(self.capacity):
                 ph = 0.0
@@ -164,16 +227,49 @@ class StepKernels(backend.FieldOwner):
                 elif ti.static(self.symmetric_force):
                     g = operators.pressure_gradient_symmetric(self.nb, i, self.state.p, self.p_hat, self.re_grad,
                                                               self.n0_grad, M_SOLVE)
+                elif ti.static(self.track):
+                    g, M = operators.pressure_gradient_terms(self.nb, i, self.state.p, self.re_grad,
+                                                             self.n0_grad, M_SOLVE, self.corrected_force, self.guard)
+                    self.force_m[i] = M
                 else:
                     g = operators.pressure_gradient(self.nb, i, self.state.p, self.re_grad, self.n0_grad,
                                                     M_SOLVE, self.corrected_force, self.guard)
                 a = -g / self.rho
             self.acc[i] = a
-        for i in range(self.capacity):
-            if self.state.kind[i] == FLUID:
-                du = dt * self.acc[i]
-                self.state.v[i] += du
-                self.state.x[i] += dt * du
+
+    @ti.func
+    def _book_pressure(self, scale):
+        """reaction.step_j += scale sum_i (what fluid i's gradient takes from wall particle j)."""
+        for j in range(self.capacity):
+            if self.state.kind[j] == WALL:
+                acc = ti.Struct(g=ti.Vector.zero(float, self.dim))
+                self.nb.for_each_neighbour(j, self.state.x[j], self.re_grad, M_FLUID,
+                                           ti.static(self._pressure_reaction_body()), acc)
+                self.reaction.step[j] += scale * acc.g
+
+    def _pressure_reaction_body(self):
+        """What fluid i's pressure gradient takes from wall particle j, gathered at j: the whole
+        pair term of the adjoint and CMPS forms (their fluid pairs cancel); for the standard and
+        corrected forms (p-hat_i, M_i) the pair part T_ij of absolute pressures
+        (:func:`~taichi_mps.mps.operators.pressure_pair_term`).  The rest of i's gradient, its
+        non-pair part (p_i + p-hat_i) S_i, depends on i's whole neighbourhood and is no pair's:
+        p-hat is a gauge, so that booking it term by term would take the absolute pressure out
+        of every wall load; it stays in the fluid's internal residual (:mod:`.reaction`)."""
+        p = self.state.p
+        re = self.re_grad
+        n0 = self.n0_grad
+        d = self.dim
+
+        @ti.func
+        def body(j, i, rji, r, acc: ti.template()):
+            rij = -rji
+            if ti.static(self.adjoint_force):
+                acc.g += (weight(r, re) / (n0 * r * r)) * ((p[i] * self.minv[i] + p[j] * self.minv[j]) @ rij)
+            elif ti.static(self.symmetric_force):
+                acc.g += (d / n0) * ((p[i] + p[j]) - (self.p_hat[i] + self.p_hat[j])) * (weight(r, re) / (r * r)) * rij
+            else:
+                acc.g += operators.pressure_pair_term(self.force_m[i], p[i], p[j], rij, r, re, n0)
+        return body
 
     @ti.kernel
     def max_speed(self) -> float:

@@ -7,7 +7,7 @@ Each case is measured twice:
 
 * ``prescribed`` -- the exact hydrostatic field p = rho g (H - z) set on the particles at
   rest (no step taken): the error of the force discretisation alone
-  (:mod:`taichi_mps.solver.forces`);
+  (:mod:`taichi_mps.solver.reaction`);
 * ``simulated`` -- the package default method (or ``run``'s further ``numerics``) from rest for
   ``settle`` seconds, the loads
   averaged over the last half (the pressure noise and the still-water compression of the
@@ -101,7 +101,7 @@ def prescribed_loads(scene, depth):
     built = build(scene)
     x = built.x
     sim = Simulation(x, built.kind, built.params, scene.domain.lo, scene.domain.hi, v=built.v,
-                     solids=built.regions)
+                     solids=built.regions, loads=True)
     try:
         st = sim.state_dict()
         z = st["x"][:, -1]
