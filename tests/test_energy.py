@@ -55,14 +55,46 @@ def test_energy_change_of_a_known_motion():
     assert b.measure(snap_of(x, kind))["change"] == pytest.approx(0.0, abs=1e-9)
 
 
-def test_no_tank_no_released_energy():
-    raw = dict(DAM, wall=[])
-    scene = scene_from_dict(raw)
+def test_nothing_to_release_the_scale_is_M_g_l0():
+    """No tank (or a still one): nothing can be released, and the growth is measured against
+    M g l0, the energy of the fluid settling by one spacing; no gravity, no scale."""
     from taichi_mps.scene.build import build_particles
 
+    for raw in (dict(DAM, wall=[]), dict(DAM, fluid=[{"lo": [0.0, 0.0], "hi": [0.8, 0.4]}])):
+        scene = scene_from_dict(raw)
+        x, kind, v = build_particles(scene)
+        b = EnergyBudget(scene, x, kind, v)
+        M = 1000.0 * 0.01 ** 2 * int((kind == FLUID).sum())
+        assert np.isnan(b.released) and b.scale == pytest.approx(M * 9.81 * 0.01, rel=1e-12)
+        moved = x.copy()
+        moved[kind == FLUID, 1] += 0.001
+        assert b.measure(snap_of(moved, kind))["growth"] == pytest.approx(0.1, rel=1e-9)
+    scene = scene_from_dict(dict(DAM, physics={"gravity": [0.0, 0.0]}))
     x, kind, v = build_particles(scene)
-    b = EnergyBudget(scene, x, kind, v)
-    assert np.isnan(b.released) and np.isnan(b.measure(snap_of(x, kind))["growth"])
+    assert np.isnan(EnergyBudget(scene, x, kind, v).scale)
+
+
+def test_the_step_energy_check_sums_what_the_budget_does(precision):
+    """The energy change the health check sums on the device every step equals the budget's
+    (numpy, float64) from the same state, to 1e-9 (f64) / 1e-4 (f32) of M g l0, over a dam
+    break's first steps."""
+    from taichi_mps.scene.build import build
+    from taichi_mps.solver.simulation import Simulation
+
+    scene = scene_from_dict(DAM)
+    b = build(scene)
+    budget = EnergyBudget(scene, b.x, b.kind, b.v)
+    sim = Simulation(b.x, b.kind, b.params, scene.domain.lo, scene.domain.hi, v=b.v, solids=b.regions)
+    try:
+        scale = int((b.kind == FLUID).sum()) * 1000.0 * 0.01 ** 2 * 9.81 * 0.01
+        for _ in range(3):
+            for _ in range(10):
+                info = sim.step(1e-3)
+            ref = budget.measure(sim.to_numpy())["change"]
+            assert abs(ref) > 1e-3 * scale
+            assert info.health.energy_change == pytest.approx(ref, abs=(1e-9 if precision == "f64" else 1e-4) * scale)
+    finally:
+        sim.release()
 
 
 def test_close_fraction_against_brute_force():
@@ -94,14 +126,16 @@ def test_energy_policy_warns_once_or_stops():
     from taichi_mps.solver.health import HealthPolicy
     from taichi_mps.solver.settings import Health
 
-    warn = HealthPolicy(Health(), adaptive=False, n_fluid0=10)
-    assert warn.judge_output({"growth": 0.005}, 0.1).warnings == ()
-    first = warn.judge_output({"growth": 0.02}, 0.2)
-    assert first.action == "ok" and "energy growth" in first.warnings[0]
-    assert warn.judge_output({"growth": 0.03}, 0.3).warnings == ()
-    stop = HealthPolicy(Health(energy="stop"), adaptive=False, n_fluid0=10)
-    v = stop.judge_output({"growth": 0.02}, 0.2)
+    warn = HealthPolicy(Health(), adaptive=False, n_fluid0=10, energy_scale=100.0, energy_scale_name="M g l0")
+    assert warn.judge_energy(0.5, 0.1).warnings == ()
+    first = warn.judge_energy(2.0, 0.2)
+    assert first.action == "ok" and "energy growth" in first.warnings[0] and "2% of M g l0" in first.warnings[0]
+    assert warn.judge_energy(3.0, 0.3).warnings == ()
+    stop = HealthPolicy(Health(energy="stop"), adaptive=False, n_fluid0=10, energy_scale=100.0)
+    v = stop.judge_energy(2.0, 0.2)
     assert v.action == "stop" and not v.undo
+    # no scale (no gravity): no check
+    assert HealthPolicy(Health(energy="stop"), adaptive=False, n_fluid0=10).judge_energy(1e9, 0.2).action == "ok"
 
 
 def _random_cloud(dim, seed=11, l0=0.1):

@@ -46,10 +46,9 @@ class Schedule:
 class Outputs:
     """probes.csv, ParaView snapshots, frames and checkpoints of one run in ``rundir``."""
 
-    def __init__(self, built, rundir, sim, renderer=None, frame_every=None, checkpoint_every=None, on_row=None):
+    def __init__(self, built, rundir, sim, renderer=None, frame_every=None, checkpoint_every=None):
         """``built``: the :class:`~taichi_mps.scene.build.BuiltScene` the simulation was made
-        from.  ``on_row(diagnostics)``, if given, sees the energy budget and quality figures of
-        every probes.csv row (the health policy's output checks)."""
+        from."""
         scene = built.scene
         self.scene = scene
         self.dir = rundir
@@ -59,7 +58,6 @@ class Outputs:
         self.checkpoint_every = scene.run.checkpoint_interval if checkpoint_every is None else checkpoint_every
         self.probes = make_probes(scene, built.x, built.kind)
         self.budget = EnergyBudget(scene, built.x, built.kind, built.v, built.obstacles)
-        self.on_row = on_row
         self.energy = {"E0": self.budget.e0, "released": self.budget.released,
                        "speed_scale": self.budget.speed_scale, "max_growth": None, "t_max_growth": None,
                        "max_change": None, "max_speed_ratio": None, "t_max_speed_ratio": None}
@@ -173,8 +171,6 @@ class Outputs:
                     self._track_load(load.name, sim.time, values)
                 self.forces.flush()
                 self._track_momentum(self.balance.measure(snap, sim.time, sim.impulse_total), sim.time)
-        if self.on_row is not None:
-            self.on_row(diag)
 
     def _track(self, diag, t):
         e = self.energy

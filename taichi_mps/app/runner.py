@@ -19,7 +19,7 @@ from ..io.atomic import write_json
 from ..render.video import EncodeError
 from ..scene.build import build, grid_shape
 from ..scene.schema import Scene, scene_to_dict
-from ..solver.health import HealthPolicy, likely_fix
+from ..solver.health import HealthPolicy
 from ..solver.memory import MemoryShort, estimate_bytes
 from ..solver.simulation import Simulation
 from ..solver.stepping import TimeStepper
@@ -134,11 +134,12 @@ class Runner:
         self.dir.prepare(overwrite, resume_file is not None)
         try:
             self.outputs = Outputs(self.built, self.dir, self.sim, renderer=renderer, frame_every=frame_every,
-                                   checkpoint_every=checkpoint_every, on_row=self._on_row)
+                                   checkpoint_every=checkpoint_every)
             self.policy = HealthPolicy(scene.health, adaptive=self.params.courant > 0,
                                        n_fluid0=int((kind == FLUID).sum()), dt=self.params.dt,
-                                       speed_scale=self.outputs.budget.speed_scale)
-            self._row_stop = None
+                                       speed_scale=self.outputs.budget.speed_scale,
+                                       energy_scale=self.outputs.budget.scale,
+                                       energy_scale_name=self.outputs.budget.scale_name)
             if not any(self.params.gravity):
                 self._warn("physics.gravity is zero: the energy-growth and speed checks ([health] energy, speed) "
                            "are off, since both scale with gravity (the releasable energy, sqrt(2 g H))")
@@ -149,14 +150,6 @@ class Runner:
         except BaseException:
             self.dir.rollback()
             raise
-
-    def _on_row(self, diag):
-        verdict = self.policy.judge_output(diag, self.sim.time)
-        for w in verdict.warnings:
-            self._warn(f"step {self.sim.steps}, t = {self.sim.time:.6g} s: {w}")
-        if verdict.action == "stop" and self._row_stop is None:
-            self._row_stop = (f"{verdict.reason} (step {self.sim.steps}); likely fix: "
-                              f"{likely_fix(verdict.reason)}")
 
     def _warn(self, message):
         self.warnings.append(message)
@@ -237,13 +230,8 @@ class Runner:
                         self.reason = adv.reason
                         break
                     self.cg_max = max(self.cg_max, adv.info.solve.iterations)
-                    out.write_due(self._extra, adv.info.dt, checkpoints=lambda: self._row_stop is None)
+                    out.write_due(self._extra, adv.info.dt)
                     progress.update()
-                    if self._row_stop is not None:
-                        self._state_failed = True
-                        self.status = "diverged"
-                        self.reason = self._row_stop
-                        break
             except MemoryShort as exc:
                 # refused in the middle of a step: no checkpoint holds this state, the last
                 # good one is the newest before it

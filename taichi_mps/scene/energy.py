@@ -13,7 +13,7 @@ their sum over the removed particles is ``E_removed``.  The budget is
 which no removal changes, and which (a difference of potential energies over the same
 particles) does not depend on where the scene's origin is.  A gravity-driven flow with fixed
 walls can only lose mechanical energy: E_change <= 0 (the numerical scheme may not create
-any).  ``growth`` is E(t) - E(0) as a fraction of the
+any).  ``growth`` is E_change as a fraction of the energy ``scale``: the
 potential energy the fluid releases when it settles flat in its container,
 
     E_released = M g (z_c0 - z_floor - h/2),   h = N l0^d / A,
@@ -22,8 +22,10 @@ with M = N m, z_c0 the initial centre of mass height, A the plan area of the fir
 that holds the fluid and z_floor its floor (gravity along the last axis).  With obstacles
 (box or mesh solids) standing in the tank, z_floor + h/2 is replaced by the mean height of
 the N lowest sites of the tank's lattice that no obstacle holds (the water settles round them).  Where that is
-undefined (no tank, gravity not vertical, nothing to release) growth is NaN and only
-E - E(0) is reported.
+undefined (no tank, gravity not vertical, nothing to release: a still tank) the scale is
+M |g| l0, the energy of the fluid settling by one spacing; without gravity growth is NaN and
+only E - E(0) is reported.  The health check (:mod:`taichi_mps.solver.health`) applies the
+same scale to E - E(0) summed on the device every step.
 
 Particle quality:
 
@@ -78,6 +80,13 @@ class EnergyBudget:
         height = float(xf[:, -1].max() - xf[:, -1].min() + self.l0) if len(xf) else 0.0
         self.speed_scale = math.sqrt(2.0 * self.gnorm * height) if self.gnorm > 0 and height > 0 else float("nan")
         self.released = self._released(scene, xf, obstacles(scene) if solids is None else solids)
+        if self.released == self.released:
+            self.scale, self.scale_name = self.released, "the energy it can release"
+        elif self.gnorm > 0 and len(xf):
+            self.scale = len(xf) * self.m * self.gnorm * self.l0
+            self.scale_name = "M g l0 (it can release none: the energy of settling by one spacing)"
+        else:
+            self.scale, self.scale_name = float("nan"), ""
 
     def _kinetic(self, v):
         return kinetic_energy(self.rho, self.l0, self.dim, v)
@@ -96,7 +105,8 @@ class EnergyBudget:
             if np.all(xf[:, :-1] >= lo[:-1]) and np.all(xf[:, :-1] <= hi[:-1]):
                 z_settled = self._settled_height(lo, hi, len(xf), obstacles)
                 out = len(xf) * self.m * self.gnorm * (float(xf[:, -1].mean()) - z_settled)
-                return out if out > 0 else float("nan")
+                # a still tank's is zero to round-off: nothing to release
+                return out if out > 1e-6 * len(xf) * self.m * self.gnorm * self.l0 else float("nan")
         return float("nan")
 
     def _settled_height(self, lo, hi, n, obstacles):
@@ -124,7 +134,7 @@ class EnergyBudget:
         gone = snap["kind"][: self.n_start] == REMOVED
         removed = self._kinetic(snap["v"][: self.n_start][gone]) + self._potential(snap["x"][: self.n_start][gone])
         change = ek + ep + removed - self.e0
-        growth = change / self.released if self.released == self.released else float("nan")
+        growth = change / self.scale if self.scale == self.scale else float("nan")
         vmax = float(np.sqrt((v * v).sum(1)).max()) if len(v) else 0.0
         n = snap["n"][fluid]
         count = max(len(n), 1)

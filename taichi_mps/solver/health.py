@@ -3,7 +3,15 @@
 After every step one reduction kernel reports: non-finite positions, velocities or
 pressures; the Courant number max|u| dt / l0; the largest displacement of a particle in the
 step (in l0); fluid particles found inside a solid wall region (leaked through a wall:
-removed and counted).  The :class:`~taichi_mps.solver.simulation.Simulation` keeps the
+removed and counted); and the change of the fluid's mechanical energy since the start,
+
+    E(t) - E(0) = sum_i m (1/2 |u_i|^2 - g . (x_i - x_i(0))) - E_k(0),
+
+over the particles the run started with, fluid or removed (a removed particle's x and u are
+frozen: it keeps its energy), so that the energy check of :class:`HealthPolicy` sees every
+step, not only the output rows.  Summing the change of each particle's potential energy, not
+the energies themselves, keeps the sum accurate in f32 (the potential energy is 10-100 times
+the changes the check looks for).  The :class:`~taichi_mps.solver.simulation.Simulation` keeps the
 state at the start of each step on the device (:mod:`.undo`), so a bad step can be undone:
 retried with a smaller dt (adaptive dt) or reported with the last good state intact.
 
@@ -30,6 +38,7 @@ class HealthReport:
     fastest: int            # the particle that moved most
     leaked: int             # fluid particles removed this step for being inside a wall
     vmax: float = 0.0       # max |u| over fluid
+    energy_change: float = float("nan")  # E(t) - E(0) of the fluid, removed particles included
 
 
 @ti.data_oriented
@@ -57,8 +66,26 @@ class HealthCheck(backend.FieldOwner):
         self.move = ti.field(float)
         self.fastest = ti.field(ti.i32)
         self.leaked = ti.field(ti.i32)
-        fb.place(self.nonfinite, self.first_bad, self.vmax, self.move, self.fastest, self.leaked)
+        self.energy = ti.field(float)
+        fb.place(self.nonfinite, self.first_bad, self.vmax, self.move, self.fastest, self.leaked, self.energy)
+        self.x0 = ti.Vector.field(self.dim, float)
+        fb.dense(ti.i, self.capacity).place(self.x0)
         self._close_fields()
+        self.mass = 0.0
+        self.gravity = ti.Vector([0.0] * self.dim)
+        self.n_start = 0
+        self.ek0 = 0.0
+
+    def track_energy(self, mass: float, gravity, x0, ek0: float):
+        """Sum the energy change of the particles at ``x0`` (numpy (n, dim): the run's first n
+        particles where it started, mass ``mass`` each, kinetic energy ``ek0`` then) every step."""
+        self.mass = float(mass)
+        self.gravity = ti.Vector([float(c) for c in gravity])
+        self.n_start = len(x0)
+        self.ek0 = float(ek0)
+        full = self.x0.to_numpy()
+        full[: len(x0)] = x0
+        self.x0.from_numpy(full)
 
     @ti.func
     def _in_solid(self, xi):
@@ -99,6 +126,12 @@ class HealthCheck(backend.FieldOwner):
                         if self._in_solid(x):
                             self.state.kind[i] = REMOVED
                             ti.atomic_add(self.leaked[None], 1)
+        self.energy[None] = 0.0
+        for i in range(self.n_start):
+            k = self.state.kind[i]
+            if k == FLUID or k == REMOVED:
+                v = self.state.v[i]
+                self.energy[None] += self.mass * (0.5 * v.dot(v) - self.gravity.dot(self.state.x[i] - self.x0[i]))
         # the particle that moved most (a second pass keeps the result deterministic)
         self.fastest[None] = -1
         for i in range(self.capacity):
@@ -112,7 +145,8 @@ class HealthCheck(backend.FieldOwner):
         return HealthReport(
             nonfinite=bad, first_bad=int(self.first_bad[None]) if bad else -1,
             courant=float(self.vmax[None]) * dt / self.l0, max_move=float(self.move[None]) / self.l0,
-            fastest=int(self.fastest[None]), leaked=int(self.leaked[None]), vmax=float(self.vmax[None]))
+            fastest=int(self.fastest[None]), leaked=int(self.leaked[None]), vmax=float(self.vmax[None]),
+            energy_change=float(self.energy[None]) - self.ek0 if self.n_start else float("nan"))
 
 
 @dataclass
@@ -133,11 +167,16 @@ class HealthPolicy:
     unconverged solves stop; losing more than ``lost_fraction`` of the fluid stops.
     """
 
-    def __init__(self, cfg, adaptive: bool, n_fluid0: int, dt: float = 0.0, speed_scale: float = float("nan")):
+    def __init__(self, cfg, adaptive: bool, n_fluid0: int, dt: float = 0.0, speed_scale: float = float("nan"),
+                 energy_scale: float = float("nan"), energy_scale_name: str = ""):
         """``cfg``: a :class:`~taichi_mps.solver.settings.Health`; ``dt``: numerics.dt, the
         reference of the dt-collapse rule; ``speed_scale``: sqrt(2 g H) of the speed check
-        (NaN: no check)."""
+        (NaN: no check); ``energy_scale``: the energy the growth E - E(0) is a fraction of
+        (:mod:`taichi_mps.scene.energy`; NaN: no check), ``energy_scale_name`` what that
+        scale is, for the message."""
         self.cfg = cfg
+        self.energy_scale = float(energy_scale)
+        self.energy_scale_name = energy_scale_name
         self.dt0 = float(dt)
         self.speed_scale = float(speed_scale)
         self.adaptive = adaptive
@@ -146,15 +185,17 @@ class HealthPolicy:
         self.retries = 0
         self.warned = set()
 
-    def judge_output(self, diag: dict, time: float) -> Verdict:
-        """The energy check, on each probes.csv row's budget (:mod:`taichi_mps.scene.energy`):
-        the fluid's mechanical energy may not rise above ``energy_growth_limit`` of the
-        energy it can release."""
+    def judge_energy(self, change: float, time: float) -> Verdict:
+        """The energy check, every step: the fluid's mechanical energy (removed particles
+        included) may not rise above ``energy_growth_limit`` of the energy scale -- the energy it
+        can release, or M g l0 where it can release none."""
         c = self.cfg
-        g = diag.get("growth", float("nan"))
-        if g == g and g > c.energy_growth_limit:
-            reason = (f"energy growth: the fluid's mechanical energy rose by {100 * g:.3g}% of the energy it "
-                      f"can release (limit {100 * c.energy_growth_limit:g}%) at t = {time:.6g} s")
+        if not (self.energy_scale == self.energy_scale and change == change):
+            return Verdict("ok")
+        g = change / self.energy_scale
+        if g > c.energy_growth_limit:
+            reason = (f"energy growth: the fluid's mechanical energy rose by {100 * g:.3g}% of "
+                      f"{self.energy_scale_name} (limit {100 * c.energy_growth_limit:g}%) at t = {time:.6g} s")
             if c.energy == "stop":
                 return Verdict("stop", reason, undo=False)
             if "energy growth" not in self.warned:
@@ -230,15 +271,18 @@ class HealthPolicy:
                         undo=False)  # a sound state: the particles really left
             if v:
                 return v
+        v = self.judge_energy(health.energy_change, info.time)
+        if v.action == "stop":
+            return v
         self.retries = 0
-        return Verdict("ok", warnings=tuple(warnings))
+        return Verdict("ok", warnings=tuple(warnings) + v.warnings)
 
 
 FIXES = {
     "the pressure solve overflowed": "check the scene's magnitudes (physics.rho, physics.gravity, particles.l0, numerics.dt): "
                   "the pressure's arithmetic left the floating-point range",
     "non-finite": "reduce dt (or numerics.courant), check the scene for overlapping particles",
-    "Courant": "reduce dt, or set numerics.courant (e.g. 0.2) for an adaptive time step",
+    "Courant": "reduce numerics.courant (the adaptive step: 0.2 by default), or dt where courant = 0",
     "particle": "reduce dt or numerics.courant; a particle squeezed between walls also does this",
     "the pressure solve": "raise numerics.cg_max_iter or numerics.cg_tol, or reduce dt",
     "lost": "enlarge [domain], close the tank, or raise health.lost_fraction if the splash is expected",

@@ -5,7 +5,7 @@ neighbour-list and coarse-band capacities from here), field by field:
 
 * per particle: the state, the list's and the PPE's per-row arrays, the step's work
   vectors, the PCG vectors, the undo copy, shifting and collision -- ``a_d`` reals and
-  ``PER_PARTICLE_INTS`` bytes of integers (``a_2 = 27``, ``a_3 = 36``: counted from the
+  ``PER_PARTICLE_INTS`` bytes of integers (``a_2 = 29``, ``a_3 = 39``: counted from the
   fields a 2D and a 3D dam break allocate, f64 and f32, ``tests/test_memory.py``);
 * per neighbour-list entry: the neighbour index (i32) and, with ``numerics.pair_weights``,
   the stored PPE weight (a real); the list holds ``reserve x`` the ideal lattice's count;
@@ -30,7 +30,7 @@ from .. import backend
 from ..mps.weights import lattice_constants
 
 # reals per particle in the simulation's fields (2D, 3D) and bytes of integer fields
-REALS_PER_PARTICLE = {2: 27, 3: 36}
+REALS_PER_PARTICLE = {2: 29, 3: 39}
 PER_PARTICLE_INTS = 40
 GRID_BYTES_PER_CELL = 12
 # neighbour-list room over the ideal lattice's count (denser in 2D, where it is cheap)

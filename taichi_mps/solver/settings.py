@@ -41,8 +41,8 @@ class Numerics:
     # time step
     dt: float = spec(1.0e-3, kind=float, lo=0.0, lo_open=True, units="s", group="time step",
                      doc="time step, or its maximum with courant > 0")
-    courant: float = spec(0.0, kind=float, lo=0.0, hi=1.0, group="time step",
-                          doc="adaptive time step: dt <= C l0 / max|u| and C sqrt(l0/|g|); 0: fixed dt")
+    courant: float = spec(0.2, kind=float, lo=0.0, hi=1.0, group="time step",
+                          doc="adaptive time step: dt <= C l0 / max|u| and C sqrt(l0/|g|); 0: a fixed dt")
     viscous_number: float = spec(0.125, kind=float, lo=0.0, lo_open=True, hi=1.0, group="time step",
                                  doc="adaptive time step: dt <= this x l0^2 / nu")
     # kernel radii

@@ -124,6 +124,10 @@ class Simulation:
         self.unconverged = 0
         self.undo_buffer = StateBuffer(self.state)
         self.health = HealthCheck(self.state, self.undo_buffer, params.l0, solids)
+        m = params.rho * params.l0 ** self.dim
+        fluid = kinds == FLUID
+        v0 = np.zeros_like(x) if v is None else np.asarray(v, np.float64)
+        self.health.track_energy(m, params.gravity, x, 0.5 * m * float((v0[fluid] ** 2).sum()))
         self._saved = None
         self._observers = []
         # Particles outside the domain at start are removed now, not in the middle of a step.
