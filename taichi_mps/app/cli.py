@@ -136,7 +136,8 @@ def _report(summary, out):
     print(line, file=sys.stderr)
     e = s.get("energy") or {}
     if e.get("max_growth") is not None:
-        print(f"energy: E - E0 peaked at {100 * e['max_growth']:+.2f}% of the releasable energy "
+        scale = (e.get("scale_is") or "the energy it can release").split(" (")[0]
+        print(f"energy: E - E0 peaked at {100 * e['max_growth']:+.2f}% of {scale} "
               f"(t = {e['t_max_growth']:.3g} s); fastest particle {e['max_speed_ratio']:.2f} sqrt(2 g H)",
               file=sys.stderr)
     if s["warnings"]:

@@ -58,7 +58,8 @@ class Outputs:
         self.checkpoint_every = scene.run.checkpoint_interval if checkpoint_every is None else checkpoint_every
         self.probes = make_probes(scene, built.x, built.kind)
         self.budget = EnergyBudget(scene, built.x, built.kind, built.v, built.obstacles)
-        self.energy = {"E0": self.budget.e0, "released": self.budget.released,
+        self.energy = {"E0": self.budget.e0, "released": self.budget.released, "scale": self.budget.scale,
+                       "scale_is": self.budget.scale_name,
                        "speed_scale": self.budget.speed_scale, "max_growth": None, "t_max_growth": None,
                        "max_change": None, "max_speed_ratio": None, "t_max_speed_ratio": None}
         self.table = probes_csv.ProbeTable(rundir.join("probes.csv"), [p.name for p in self.probes])
