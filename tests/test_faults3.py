@@ -315,7 +315,7 @@ def test_messages_say_what_is_wrong(tmp_path):
     r = cli("sweep", str(tmp_path / "bom.toml"), "--vary", "numerics.dt=1e-3,2e-3", "--threads-per-run", "0",
             "--out", str(tmp_path / "sw"))
     assert r.returncode == 2 and "--threads-per-run 0: expected at least 1" in r.stderr, r.stderr
-    (tmp_path / "div.toml").write_text(TINY.replace("dt = 2e-3", "dt = 0.5"))
+    (tmp_path / "div.toml").write_text(TINY.replace("dt = 2e-3", "dt = 0.5\ncourant = 0"))
     r = cli(str(tmp_path / "div.toml"), "--out", str(tmp_path / "d"), "--no-render", "--quiet")
     assert r.returncode == 3 and "The run diverged" in r.stderr, r.stderr
     assert "frames and video" not in r.stderr

@@ -15,7 +15,8 @@ from helpers import ROOT, TINY, cli, summary, tiny
 
 def test_absurd_dt_stops_with_status_3_and_a_readable_checkpoint(tmp_path):
     out = tmp_path / "o"
-    res = cli(str(tiny(tmp_path)), "--out", str(out), "--set", "numerics.dt=0.2", "--no-render")
+    res = cli(str(tiny(tmp_path)), "--out", str(out), "--set", "numerics.dt=0.2", "--set", "numerics.courant=0",
+              "--no-render")
     assert res.returncode == 3, res.stderr
     s = summary(out)
     assert s["status"] == "diverged" and "Courant" in s["reason"] and "likely fix" in s["reason"]
