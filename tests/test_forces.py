@@ -39,8 +39,9 @@ def test_side_wall_force_and_moment_of_prescribed_hydrostatics(precision, dim):
     loads = vf.prescribed_loads(scene_from_dict(raw, "tank.toml"), depth)
     tol = 5e-3 if precision == "f64" else 6e-3
     for solid, checks in refs.items():
-        for comp, ref in checks:
-            assert loads[solid][comp] == pytest.approx(ref, rel=tol), (solid, comp)
+        for item in checks:
+            comp, ref, scale = vf._check(item)
+            assert abs(loads[solid][comp] - ref) <= tol * scale, (solid, comp)
     # the two side walls: equal and opposite
     assert loads["left"]["Fx"] == pytest.approx(-loads["right"]["Fx"], rel=1e-6)
 
@@ -195,3 +196,17 @@ def test_wall_forces_against_brute_force(dim, f64):
     scale = np.abs(ref).max()
     assert scale > 0
     np.testing.assert_allclose(got, ref, atol=1e-10 * scale)
+
+
+def test_observed_order_and_the_convergence_rows():
+    """The observed order between consecutive spacings, log(e1/e2)/log(h1/h2): 2 for an error
+    quartering as h halves, none where the error changes sign; the convergence table groups
+    the runs of one case, solid and component by spacing, coarsest first."""
+    assert vf.observed_order([0.04, 0.01, 0.0025], [0.02, 0.01, 0.005]) == pytest.approx([2.0, 2.0])
+    assert vf.observed_order([0.09, -0.05], [0.01, 0.005]) == [None]
+    res = {("c", "s", "Fy", h): {"simulated": 1.0 + e, "reference": 1.0, "scale": 1.0, "status": "completed"}
+           for h, e in ((0.005, 0.01), (0.02, 0.16), (0.01, 0.04))}
+    (row,) = vf.convergence(res)
+    assert row[3] == "0.02 / 0.01 / 0.005" and row[4] == "+16.00% / +4.00% / +1.00%" and row[5] == "2.00 / 2.00"
+    head = vf.headline(dict(res, **{}))
+    assert len(head) == 1 and "l0 = 0.005" in head[0][1] and head[0][4]
