@@ -15,7 +15,7 @@ from ..io import checkpoint as ckpt
 from ..io import forces_csv, probes_csv
 from ..io.vtk import read_pvd, write_pvd, write_vtp
 from ..scene.energy import EnergyBudget
-from ..scene.loads import MomentumBalance, SolidLoads
+from ..scene.loads import MomentumBalance, SolidLoads, displaced_volumes
 from ..scene.probes import make_probes
 from ..scene.schema import scene_to_dict
 from ..state import FLUID, Kind
@@ -69,6 +69,7 @@ class Outputs:
         self.force_stats = {}
         # the fluid's momentum against gravity and every solid's impulse (runs that book loads)
         self.balance = MomentumBalance(scene, built.x, built.kind, built.v) if self.loads else None
+        self.volumes = displaced_volumes(scene, built.volumes)
         self.momentum = None
         self.last_checkpoint = None   # the newest checkpoint written (or resumed from)
         self.snapshots = []
@@ -268,6 +269,8 @@ def summary(scene, sim, outputs, *, status, reason, counts, wall, rate, cg_max, 
         "forces": outputs.forces_summary(),
         # the fluid's momentum balance against gravity and the solids' impulse (scene.loads)
         "momentum": outputs.momentum,
+        # each mesh solid's volume on the lattice against the mesh's (scene.loads)
+        "solids": outputs.volumes,
         "config": scene_to_dict(scene),
         "resumed_from": resumed_from,
     }

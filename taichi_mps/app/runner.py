@@ -19,6 +19,7 @@ from ..io.atomic import write_json
 from ..render.video import EncodeError
 from ..scene.build import build, grid_shape
 from ..scene.schema import Scene, scene_to_dict
+from ..scene.loads import volume_line
 from ..solver.health import HealthPolicy
 from ..solver.memory import MemoryShort, estimate_bytes
 from ..solver.simulation import Simulation
@@ -140,6 +141,9 @@ class Runner:
                                        speed_scale=self.outputs.budget.speed_scale,
                                        energy_scale=self.outputs.budget.scale,
                                        energy_scale_name=self.outputs.budget.scale_name)
+            if not quiet:
+                for entry in self.outputs.volumes:
+                    print(volume_line(entry, scene.particles.dim), file=self.stream, flush=True)
             if not any(self.params.gravity):
                 self._warn("physics.gravity is zero: the energy-growth and speed checks ([health] energy, speed) "
                            "are off, since both scale with gravity (the releasable energy, sqrt(2 g H))")

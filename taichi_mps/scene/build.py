@@ -36,6 +36,8 @@ class BuiltScene:
     origin: np.ndarray     # the lattice origin (mesh sites sit at origin + (k + 1/2) l0)
     regions: list          # leak-detection regions of the walls (:func:`solid_regions`)
     obstacles: list        # (lo, hi, inside(points)) of every box and mesh solid, in order
+    # per mesh solid (wall index): (the lattice's volume of it: inside sites x l0^d, the mesh's)
+    volumes: dict = None
 
     @property
     def n(self) -> int:
@@ -53,7 +55,8 @@ def build(scene: Scene, warn: Optional[Callable[[str], None]] = None,
     origin = lattice_origin(scene)
     regions = solid_regions(scene)
     x, kind, v, owner, shapes = _particles(scene, origin, warn, regions)
-    return BuiltScene(scene, params, x, kind, v, owner, origin, regions, obstacles(scene, shapes))
+    volumes = {i: (s.lattice_volume, abs(s.signed_measure())) for i, s in shapes.items()}
+    return BuiltScene(scene, params, x, kind, v, owner, origin, regions, obstacles(scene, shapes), volumes)
 
 
 def solver_params(scene: Scene) -> SolverParams:
@@ -198,7 +201,9 @@ def _mesh_solid(scene, i, w, l0, dummy_layers, warn, origin):
     shape = shape_of(w, scene.particles.dim, os.path.dirname(os.path.abspath(path)), where)
     _check_in_domain(scene, shape, where)
     reach = (w.wall_layers + dummy_layers) * l0
-    x, dist = sample(shape, origin, l0, reach, skin_only=True)
+    x, dist, n_inside = sample(shape, origin, l0, reach, skin_only=True, count=True)
+    # what the solid displaces on the lattice: its inside sites, which the fluid is carved of
+    shape.lattice_volume = n_inside * l0 ** scene.particles.dim
     if not len(x):
         raise SceneError(f"{where}: the solid holds no lattice site at l0 = {l0} (it is thinner than one "
                          f"spacing); use a smaller l0 or a thicker solid")

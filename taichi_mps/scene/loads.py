@@ -96,3 +96,22 @@ class MomentumBalance:
         return {"change": change.tolist(), "gravity_impulse": gravity.tolist(),
                 "solids_impulse": list(map(float, solids_impulse)), "residual": residual.tolist(),
                 "fraction": float(np.linalg.norm(residual) / scale) if scale > 0 else float("nan")}
+
+
+def displaced_volumes(scene, volumes) -> List[dict]:
+    """Per mesh solid, the volume the lattice gives it (its inside sites, which the fluid is
+    carved of, times l0^d: what its buoyancy is the weight of) against the mesh's own, the
+    check a user makes for their geometry (README, "Geometry and loads")."""
+    out = []
+    for i, (lattice, mesh) in sorted((volumes or {}).items()):
+        w = scene.wall[i]
+        out.append({"wall": i, "name": w.name or "", "lattice_volume": float(lattice), "mesh_volume": float(mesh),
+                    "error": float(lattice / mesh - 1.0) if mesh > 0 else float("nan")})
+    return out
+
+
+def volume_line(entry, dim) -> str:
+    unit = "m^3" if dim == 3 else "m^2 (per metre)"
+    name = f" ({entry['name']})" if entry["name"] else ""
+    return (f"wall[{entry['wall']}]{name}: the lattice displaces {entry['lattice_volume']:.6g} {unit}, "
+            f"the mesh encloses {entry['mesh_volume']:.6g} ({100 * entry['error']:+.2f}%)")

@@ -185,17 +185,20 @@ class LatticeSampler(backend.FieldOwner):
         return self.origin + (self.kmin + idx + 0.5) * self.l0, idx
 
 
-def sample(shape, origin, l0, reach, skin_only=False):
+def sample(shape, origin, l0, reach, skin_only=False, count=False):
     """(inside sites, their distance to the surface (``reach`` where farther)) of ``shape`` on
     the lattice origin + (k + 1/2) l0 -- with ``skin_only``, those closer than ``reach``
-    only; the fields are freed before returning."""
+    only; with ``count``, also the number of every inside site (the lattice's volume of the
+    shape is that times l0^d).  The fields are freed before returning."""
     s = LatticeSampler(shape, origin, l0, reach)
     try:
         inside = s.winding.to_numpy() > 0
+        n_inside = int(inside.sum())
         dist = s.dist.to_numpy()
         if skin_only:
             inside &= dist < reach
         x, idx = s.sites(inside)
-        return x, dist[tuple(idx.T)].astype(np.float64)
+        out = x, dist[tuple(idx.T)].astype(np.float64)
+        return out + (n_inside,) if count else out
     finally:
         s.release()
