@@ -1,6 +1,5 @@
 """Mesh geometry: closed surfaces sampled on the scene lattice, against box walls, analytic
 volumes and transformed known points; every bad mesh gets one message."""
-import copy
 import math
 
 import numpy as np
