@@ -277,30 +277,30 @@ def test_a_run_builds_its_scene_once(tmp_path, f64, monkeypatch):
     assert math.isfinite(r.outputs.budget.released) and r.outputs.budget.released == again.released
 
 
-def test_the_displaced_volume_of_a_mesh_solid_is_reported(f64, tmp_path):
-    """build() gives every mesh solid its lattice volume (inside sites x l0^d, what the fluid
-    is carved of) beside the mesh's own: equal for a lattice-aligned square, within the
-    lattice-point count for a disc of 8 l0 radius (208 sites against pi r^2 / l0^2 = 201.1:
-    the Gauss circle problem's noise); the run prints it and summary.json keeps it."""
+def test_a_mesh_solid_displaces_the_mesh_volume(f64, tmp_path):
+    """A mesh solid's sites nearest its surface move across it until the inside ones hold the
+    mesh's volume to one site: a disc of 8 l0 radius holds 208 lattice sites (a brute-force
+    count; pi r^2 / l0^2 = 201.1) and displaces 201 after the match, a lattice-aligned square
+    its own 48 untouched; the fluid fills every other site of its block (no gap where sites
+    were released), and the run prints and keeps both volumes."""
     from taichi_mps.scene.build import build
     from taichi_mps.scene.loads import displaced_volumes, volume_line
 
     square = [[0.02, 0.02], [0.08, 0.02], [0.08, 0.1], [0.02, 0.1]]
     t = np.linspace(0, 2 * np.pi, 257)[:-1]
-    disc = (np.stack([0.2 + 8 * L0 * np.cos(t), 0.15 + 8 * L0 * np.sin(t)], 1)).tolist()
+    disc = (np.stack([0.2 + 8 * L0 * np.cos(t), 0.1 + 8 * L0 * np.sin(t)], 1)).tolist()
     sc = _scene(2, [{"type": "mesh", "vertices": square, "name": "square"}, {"type": "mesh", "vertices": disc}],
                 fluid=[{"lo": [0.0, 0.0], "hi": [0.3, 0.2]}], path=str(tmp_path / "v.toml"))
-    entries = displaced_volumes(sc, build(sc).volumes)
+    b = build(sc)
+    entries = displaced_volumes(sc, b.volumes)
     assert [e["wall"] for e in entries] == [1, 2]
     assert entries[0]["lattice_volume"] == pytest.approx(0.06 * 0.08, rel=1e-12) and entries[0]["error"] == pytest.approx(0.0, abs=1e-12)
     polygon = 0.5 * abs(sum(a[0] * b[1] - a[1] * b[0] for a, b in zip(disc, disc[1:] + disc[:1])))
     assert entries[1]["mesh_volume"] == pytest.approx(polygon, rel=1e-9)
-    # the count is the lattice's: a brute-force count of the sites (k + 1/2) l0 inside the
-    # circle through the polygon's vertices (1 - cos(pi/256) = 8e-5 l0 outside the chords: no
-    # site lies between them here)
     k = (np.arange(-12, 12) + 0.5) * L0
-    gx, gy = np.meshgrid(0.2 + k, 0.15 + k)
-    count = int((((gx - 0.2) ** 2 + (gy - 0.15) ** 2) < (8 * L0) ** 2).sum())
-    assert entries[1]["lattice_volume"] == pytest.approx(count * L0 ** 2, rel=1e-12)
-    assert abs(entries[1]["error"]) < 0.05
+    gx, gy = np.meshgrid(0.2 + k, 0.1 + k)
+    assert int((((gx - 0.2) ** 2 + (gy - 0.1) ** 2) < (8 * L0) ** 2).sum()) == 208
+    assert round(polygon / L0 ** 2) == 201
+    assert entries[1]["lattice_volume"] == pytest.approx(201 * L0 ** 2, rel=1e-12)
+    assert int((b.kind == FLUID).sum()) == 30 * 20 - 48 - 201
     assert volume_line(entries[0], 2).startswith("wall[1] (square): the lattice displaces 0.0048 m^2")

@@ -201,7 +201,8 @@ def _mesh_solid(scene, i, w, l0, dummy_layers, warn, origin):
     shape = shape_of(w, scene.particles.dim, os.path.dirname(os.path.abspath(path)), where)
     _check_in_domain(scene, shape, where)
     reach = (w.wall_layers + dummy_layers) * l0
-    x, dist, n_inside = sample(shape, origin, l0, reach, skin_only=True, count=True)
+    x, dist, n_inside, shape.released = sample(shape, origin, l0, reach, skin_only=True, count=True,
+                                               match_volume=True)
     # what the solid displaces on the lattice: its inside sites, which the fluid is carved of
     shape.lattice_volume = n_inside * l0 ** scene.particles.dim
     if not len(x):
@@ -319,7 +320,8 @@ def _particles(scene: Scene, origin, warn, regions=None):
             for blo, bhi in obstacles:
                 carved |= np.all((x > blo - tol) & (x < bhi + tol), axis=1)
             for shape in shapes.values():
-                carved |= shape.inside(x, l0)
+                # inside the surface, but for the sites the volume match released
+                carved |= shape.inside(x, l0) & ~_near_solid(x, shape.released, 0.5 * l0)
             # a fluid site off the solids' lattice may sit next to a wall particle
             carved |= _near_solid(x, solid_x, 0.5 * l0)
             if carved.all():

@@ -46,6 +46,7 @@ class Shape:
             self.s = self.s[:, ::-1].copy()
         self.label = label
         self.lattice_volume = None  # inside sites x l0^d, once sampled on a scene's lattice
+        self.released = np.zeros((0, self.dim))  # inside sites left to the fluid (volume match)
         self.lo = self.s.reshape(-1, self.dim).min(0)
         self.hi = self.s.reshape(-1, self.dim).max(0)
 

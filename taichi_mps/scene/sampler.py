@@ -185,20 +185,38 @@ class LatticeSampler(backend.FieldOwner):
         return self.origin + (self.kmin + idx + 0.5) * self.l0, idx
 
 
-def sample(shape, origin, l0, reach, skin_only=False, count=False):
+def sample(shape, origin, l0, reach, skin_only=False, count=False, match_volume=False):
     """(inside sites, their distance to the surface (``reach`` where farther)) of ``shape`` on
     the lattice origin + (k + 1/2) l0 -- with ``skin_only``, those closer than ``reach``
     only; with ``count``, also the number of every inside site (the lattice's volume of the
-    shape is that times l0^d).  The fields are freed before returning."""
+    shape is that times l0^d) and the sites released by ``match_volume`` ((M, d); none
+    without).  ``match_volume``: the sites nearest the surface move across it until the
+    inside ones number round(V / l0^d), V the mesh's volume -- inside sites released where
+    the lattice holds too many, outside ones taken in where too few, nearest first (distance,
+    then site order) -- so that the solid displaces the mesh's volume to one site.  The
+    fields are freed before returning."""
     s = LatticeSampler(shape, origin, l0, reach)
     try:
         inside = s.winding.to_numpy() > 0
-        n_inside = int(inside.sum())
         dist = s.dist.to_numpy()
+        released = np.zeros((0, shape.dim))
+        if match_volume:
+            target = int(round(abs(shape.signed_measure()) / l0 ** shape.dim))
+            excess = int(inside.sum()) - target
+            pool = inside if excess > 0 else (~inside & (dist < reach))
+            flat = np.flatnonzero(pool.ravel())
+            order = flat[np.lexsort((flat, dist.ravel()[flat]))][: abs(excess)]
+            moved = np.zeros(inside.size, bool)
+            moved[order] = True
+            moved = moved.reshape(inside.shape)
+            if excess > 0:
+                released = s.sites(moved)[0]
+            inside ^= moved
+        n_inside = int(inside.sum())
         if skin_only:
             inside &= dist < reach
         x, idx = s.sites(inside)
         out = x, dist[tuple(idx.T)].astype(np.float64)
-        return out + (n_inside,) if count else out
+        return out + (n_inside, released) if count else out
     finally:
         s.release()
