@@ -60,22 +60,19 @@ def test_buoyancy_of_a_submerged_box_with_prescribed_hydrostatics(precision, dim
 
 def test_buoyancy_of_a_submerged_sphere_mesh(f64, tmp_path):
     """rho g V of a fixed sphere (a mesh, 9.6 spacings across at l0 = 0.0125), V the volume
-    the fluid sees -- the lattice sites the sphere takes, N l0^3 -- to 0.5%; that volume is
-    within 5% of the mesh's own (4.5% over at this resolution, 0.7% under at l0/2)."""
-    from taichi_mps.scene.mesh import Shape
-    from taichi_mps.scene.sampler import sample
+    the fluid sees -- the lattice sites the sphere takes, N l0^3 -- to 0.5%; that volume is the
+    mesh's own to one site (the sampler's volume match: 4.5% over without it)."""
+    from taichi_mps.scene.build import build
     from taichi_mps.scene.schema import scene_from_dict
-
-    import trimesh
 
     label, raw, depth, _ = _case("3D buoyancy, sphere", quick=False)
     vol = vf._sphere(str(tmp_path))
-    m = trimesh.load(tmp_path / "sphere.stl")
     l0 = raw["particles"]["l0"]
-    sites, _ = sample(Shape(m.vertices[m.faces]), [0.0, 0.0, 0.0], l0, 0.07)
-    carved = len(sites) * l0 ** 3
-    assert carved == pytest.approx(vol, rel=0.05)
-    loads = vf.prescribed_loads(scene_from_dict(raw, str(tmp_path / "s.toml")), depth)
+    scene = scene_from_dict(raw, str(tmp_path / "s.toml"))
+    (carved, mesh), = build(scene).volumes.values()
+    assert mesh == pytest.approx(vol, rel=1e-6)  # the STL stores float32 vertices
+    assert abs(carved - vol) <= 0.5 * l0 ** 3
+    loads = vf.prescribed_loads(scene, depth)
     assert loads["sphere"]["Fz"] == pytest.approx(vf.RHO * vf.G * carved, rel=5e-3)
 
 

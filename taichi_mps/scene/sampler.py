@@ -193,17 +193,20 @@ def sample(shape, origin, l0, reach, skin_only=False, count=False, match_volume=
     without).  ``match_volume``: the sites nearest the surface move across it until the
     inside ones number round(V / l0^d), V the mesh's volume -- inside sites released where
     the lattice holds too many, outside ones taken in where too few, nearest first (distance,
-    then site order) -- so that the solid displaces the mesh's volume to one site.  The
-    fields are freed before returning."""
+    then site order), from the sites within one spacing of the surface -- so that the solid
+    displaces the mesh's volume to one site.  Not where closed shells overlap (a winding
+    number above 1: V counts the overlap twice) or where more sites would have to move than
+    lie within that spacing.  The fields are freed before returning."""
     s = LatticeSampler(shape, origin, l0, reach)
     try:
-        inside = s.winding.to_numpy() > 0
+        winding = s.winding.to_numpy()
+        inside = winding > 0
         dist = s.dist.to_numpy()
         released = np.zeros((0, shape.dim))
-        if match_volume:
-            target = int(round(abs(shape.signed_measure()) / l0 ** shape.dim))
-            excess = int(inside.sum()) - target
-            pool = inside if excess > 0 else (~inside & (dist < reach))
+        target = int(round(abs(shape.signed_measure()) / l0 ** shape.dim))
+        excess = int(inside.sum()) - target
+        pool = (inside if excess > 0 else ~inside) & (dist < min(l0, reach))
+        if match_volume and excess and winding.max() <= 1 and abs(excess) <= int(pool.sum()):
             flat = np.flatnonzero(pool.ravel())
             order = flat[np.lexsort((flat, dist.ravel()[flat]))][: abs(excess)]
             moved = np.zeros(inside.size, bool)
