@@ -203,10 +203,11 @@ def sample(shape, origin, l0, reach, skin_only=False, count=False, match_volume=
         inside = winding > 0
         dist = s.dist.to_numpy()
         released = np.zeros((0, shape.dim))
-        target = int(round(abs(shape.signed_measure()) / l0 ** shape.dim))
-        excess = int(inside.sum()) - target
-        pool = (inside if excess > 0 else ~inside) & (dist < min(l0, reach))
-        if match_volume and excess and winding.max() <= 1 and abs(excess) <= int(pool.sum()):
+        excess = 0
+        if match_volume and winding.max() <= 1:
+            excess = int(inside.sum()) - int(round(abs(shape.signed_measure()) / l0 ** shape.dim))
+            pool = (inside if excess > 0 else ~inside) & (dist < min(l0, reach))
+        if excess and abs(excess) <= int(pool.sum()):
             flat = np.flatnonzero(pool.ravel())
             order = flat[np.lexsort((flat, dist.ravel()[flat]))][: abs(excess)]
             moved = np.zeros(inside.size, bool)

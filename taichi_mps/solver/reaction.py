@@ -10,9 +10,12 @@ particle j and from the same state, minus what each fluid neighbour received fro
 * the wall collision (Koshizuka's model below alpha l0, :meth:`StepKernels.collision`): fluid i
   receives m du_ij, du_ij = -(1 + e) max(0, (u_i - u_j) . n_ij) n_ij;
 * the pressure force (eqs. (1)/(17), :meth:`StepKernels.correct`): fluid i receives
-  -V0 T_ij dt, with grad p_i = sum_j T_ij the step's own pair sum (p-hat_i and M_i included:
-  the default's corrected, minimum-pressure form is booked term by term, its non-pair part
-  p-hat_i to the solid whose particle j carries it).
+  -V0 T_ij dt from wall particle j -- for the adjoint and CMPS forms their whole pair term,
+  for the standard and corrected forms the pair part of absolute pressures
+  T_ij = (p_i + p_j) M_i r_ij w_ij / (n0 |r_ij|^2) with the M_i the step used
+  (:func:`~taichi_mps.mps.operators.pressure_pair_term`).  Their non-pair part
+  (p_i + p-hat_i) S_i belongs to no pair (p-hat is a gauge: booking it per pair would take
+  the absolute pressure out of every wall load) and stays with the fluid.
 
 Hence, to round-off and whatever the pressure field,
 
@@ -20,8 +23,9 @@ Hence, to round-off and whatever the pressure field,
 
 and with a pressure force whose fluid pairs cancel (``symmetric``, ``adjoint``) the fluid's
 momentum obeys P(t) - P(0) = M g t - sum over solids of the impulse (removals aside).  The
-default's corrected force does not cancel between fluid pairs (M_i differs from M_j); the
-difference is the fluid's internal residual, which the run reports beside the loads.
+default's corrected force does not cancel between fluid pairs (M_i differs from M_j, and its
+non-pair part); the difference is the fluid's internal residual, which the run reports beside
+the loads (:class:`~taichi_mps.scene.loads.MomentumBalance`).
 
 m = rho l0^d, V0 = l0^d.  Each wall or dummy particle sums over its own fluid neighbours in
 the neighbour list's fixed order (no atomics), so the impulses are bitwise reproducible.
