@@ -97,6 +97,54 @@ def test_the_step_energy_check_sums_what_the_budget_does(precision):
         sim.release()
 
 
+@pytest.mark.parametrize("dim", [2, 3])
+def test_energy_terms_sum_to_the_step_and_free_fall_loses_half_g2dt2(dim, precision):
+    """The per-term budget (solver/energy_terms.py) sums to E(end) - E(start) of every step
+    (the health check's own sum) over a still tank's first steps; and particles
+    too far apart to interact (no pressure, collision or shift) lose exactly the symplectic
+    Euler step's -1/2 m |g|^2 dt^2 each per step, all of it in the explicit term."""
+    from taichi_mps.solver.energy_terms import EnergyTerms
+    from taichi_mps.solver.params import SolverParams
+    from taichi_mps.solver.simulation import TERMS, Simulation
+    from helpers import make_sim, tank_2d, tank_3d
+
+    tol = 1e-9 if precision == "f64" else 2e-4
+    case = (tank_2d if dim == 2 else tank_3d)(l0=0.05, width=0.3, depth=0.2, dt=2e-3)
+    sim = make_sim(case)
+    budget = EnergyTerms(sim)
+    try:
+        scale = float((np.asarray(case[1]) == FLUID).sum()) * 1000.0 * 0.05 ** dim * 9.81 * 0.05
+        e0 = 0.0
+        for _ in range(5):
+            info = sim.step()
+            terms = budget.steps[sim.steps][2]
+            assert set(terms) == set(TERMS)
+            assert sum(terms.values()) == pytest.approx(info.health.energy_change - e0, abs=tol * scale)
+            e0 = info.health.energy_change
+        assert sum(budget.totals().values()) == pytest.approx(e0, abs=tol * scale)
+    finally:
+        budget.detach()
+        sim.release()
+    # a sparse cloud: 4 l0 apart, beyond every radius
+    l0, dt, n = 0.01, 1e-3, 9
+    x = np.stack(np.meshgrid(*[np.arange(3) * 4 * l0] * (dim - 1), np.arange(3) * 4 * l0 + 0.5,
+                             indexing="ij"), -1).reshape(-1, dim)[:n]
+    sim = Simulation(x, np.full(len(x), FLUID), SolverParams(dim=dim, l0=l0, dt=dt, courant=0.0),
+                     [-1.0] * dim, [1.0] * dim)
+    budget = EnergyTerms(sim)
+    try:
+        for _ in range(4):
+            sim.step()
+        m = 1000.0 * l0 ** dim
+        t = budget.totals()
+        assert t["gravity_viscosity"] == pytest.approx(-0.5 * len(x) * m * 9.81 ** 2 * dt ** 2 * 4,
+                                                       rel=1e-9 if precision == "f64" else 1e-3)
+        for k in ("pressure", "fluid_collision", "shifting"):
+            assert abs(t[k]) <= 1e-12 * abs(t["gravity_viscosity"]) + (0 if precision == "f64" else 1e-9), k
+    finally:
+        sim.release()
+
+
 def test_close_fraction_against_brute_force():
     rng = np.random.default_rng(3)
     for dim in (2, 3):

@@ -1,8 +1,8 @@
-"""The simulation's observer hook: called at the end of every phase, in order, without
+"""The simulation's observer hook: called at the end of every phase and term, in order, without
 changing the trajectory; a trace reads the state there (the pressure before the clamp)."""
 import numpy as np
 
-from taichi_mps.solver.simulation import PHASES
+from taichi_mps.solver.simulation import PHASES, TERMS
 
 from helpers import make_sim, tank_2d
 
@@ -21,10 +21,13 @@ def test_observers_see_every_phase_in_order_and_change_nothing(f64):
     for _ in range(3):
         a.step()
         b.step()
-    # a step's phases, each once and in order; "step" after the counters advanced
+    # a step's phases, each once and in order, the terms after their kernels (the default
+    # runs all five); "step" after the counters advanced
+    order = (TERMS[:2] + ("explicit",) + PHASES[2:5] + TERMS[2:] + ("pressure_gradient",))
+    assert set(order) == set(PHASES[1:-1]) | set(TERMS)
     expect = []
     for k in range(3):
-        expect += [(k, ph) for ph in PHASES if ph not in ("grid", "step")]
+        expect += [(k, ph) for ph in order]
         expect.append((k + 1, "step"))
     assert [s for s in seen if s[1] != "grid"] == expect
     assert sum(1 for s in seen if s[1] == "grid") == 2 * 3   # the list is checked before and after the move

@@ -89,3 +89,24 @@ def test_sloshing_period_converges(f64, dim, l0):
         c, _ = slosh(h, dim)
         err.append(abs((c[2] - c[0]) / T - 1.0))
     assert err[1] < 0.03 and err[1] * 1.6 < err[0]
+
+
+def test_validate_sloshing_reads_period_amplitude_and_energy_terms(f64):
+    """The `validate sloshing` harness on a coarse tank (h/l0 = 10, a = 0.2 h: two spacings; 1.5 periods): the period
+    from the centre of mass's crossings within 8% of T1 (the test above measures the method),
+    the amplitude ratio a swing's (between 0 and 1.2), the released energy the analytic
+    rho g a^2 L / 4 within the lattice's resolution, and the per-term energies summing to the
+    measured E - E0 at 1.5 T1 (the report's columns are one budget)."""
+    from taichi_mps.validate import sloshing
+
+    m = sloshing.measure(0.5, 10, periods=1.5, amplitude=0.2)
+    assert m["status"] == "completed"
+    assert abs(m["period"] - 1.0) < 0.08
+    assert 0.0 < m["amplitude"] < 1.2
+    a = 0.2 * 0.5 * sloshing.LENGTH
+    assert m["released"] == pytest.approx(1000.0 * 9.81 * a ** 2 * sloshing.LENGTH / 4, rel=0.25)
+    raw = sum(v for k, v in m["terms"].items() if k != "projection")
+    assert raw == pytest.approx(m["energy"] - 1.0, abs=1e-9)
+    assert m["terms"]["projection"] == pytest.approx(m["terms"]["gravity_viscosity"] + m["terms"]["pressure"])
+    with pytest.raises(ValueError, match="below the lattice"):
+        sloshing.measure(0.5, 10, amplitude=0.05)   # a = l0 / 2: the lattice is flat

@@ -1,4 +1,4 @@
-"""``python -m taichi_mps validate [gradient|onset|hydrostatic|lobovsky|dambreak|spheric2|forces|all] [--quick]``.
+"""``python -m taichi_mps validate [gradient|onset|hydrostatic|lobovsky|dambreak|spheric2|forces|sloshing|all] [--quick]``.
 
 The front end of :mod:`taichi_mps.validate` (which runs no argument parsing itself).
 Writes ``renders/validation/<case>/report.md`` (tables, plots, CSVs), prints the headline
@@ -14,12 +14,13 @@ from .args import Parser, backend_args, positive
 from ..solver.methods import NAMES as METHODS
 from .runner import run_quiet
 
-CASES = ("gradient", "onset", "hydrostatic", "lobovsky", "dambreak", "spheric2", "forces", "all")
+CASES = ("gradient", "onset", "hydrostatic", "lobovsky", "dambreak", "spheric2", "forces", "sloshing", "all")
 CASES_HELP = ("gradient: the corrected gradient on linear and smooth fields (seed paper §4(1)); onset: a "
               "released column against potential flow; hydrostatic: still tanks, the named methods (§4(2)); "
               "lobovsky: Lobovsky et al. (2014) gauges and sensors; dambreak: the surge front against Martin & "
               "Moyce (1952); spheric2: SPHERIC test 2 (Kleefsman et al. 2005); forces: loads on solids against "
-              "hydrostatics; all: every case (default)")
+              "hydrostatics; sloshing: a free standing wave against linear theory, with its energy per term; all: every "
+              "case (default)")
 
 
 def spacings(text):
@@ -116,6 +117,14 @@ def main(argv):
         p.error(f"--jobs {a.jobs}: expected at least 1")
     if a.l0_3d and a.case not in ("spheric2", "all"):
         p.error(f"--l0-3d applies to spheric2 (and all), not to {a.case}")
+    if sets and a.case == "sloshing":
+        from ..errors import SceneError
+        from ..validate.sloshing import params_for
+
+        try:
+            params_for(2, 0.01, _as_numerics(sets))
+        except SceneError as exc:
+            p.error(str(exc))
     backend.init(arch=a.arch, precision=a.precision)
     from ..validate import summary
 
@@ -157,10 +166,14 @@ def main(argv):
                          a.jobs, a.arch, a.precision, a.reuse, m.REUSE_IGNORE)
             rep, res = m.run(out, run_quiet, quick=a.quick, reuse=a.reuse or a.jobs > 1, l0_3d=a.l0_3d,
                            realisations=a.realisations, sets=sets)
-        else:
+        elif case == "forces":
             from ..validate import forces as m
 
             rep, res = m.run(out, run_quiet, quick=a.quick, numerics=_as_numerics(sets))
+        else:
+            from ..validate import sloshing as m
+
+            rep, res = m.run(out, quick=a.quick, numerics=_as_numerics(sets))
         print(rep.markdown())
         print(f"[{case}] report: {os.path.join(out, 'report.md')}", file=sys.stderr)
         table[case] = summary.rows(case, m.headline(res), a.quick) if not sets else []

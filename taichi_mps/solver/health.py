@@ -126,18 +126,34 @@ class HealthCheck(backend.FieldOwner):
                         if self._in_solid(x):
                             self.state.kind[i] = REMOVED
                             ti.atomic_add(self.leaked[None], 1)
-        self.energy[None] = 0.0
-        for i in range(self.n_start):
-            k = self.state.kind[i]
-            if k == FLUID or k == REMOVED:
-                v = self.state.v[i]
-                self.energy[None] += self.mass * (0.5 * v.dot(v) - self.gravity.dot(self.state.x[i] - self.x0[i]))
+        self._energy_sum()
         # the particle that moved most (a second pass keeps the result deterministic)
         self.fastest[None] = -1
         for i in range(self.capacity):
             if self.state.kind[i] == FLUID:
                 if (self.state.x[i] - self.before.x[i]).norm() == self.move[None]:
                     ti.atomic_max(self.fastest[None], i)
+
+    @ti.func
+    def _energy_sum(self):
+        self.energy[None] = 0.0
+        for i in range(self.n_start):
+            k = self.state.kind[i]
+            if k == FLUID or k == REMOVED:
+                v = self.state.v[i]
+                self.energy[None] += self.mass * (0.5 * v.dot(v) - self.gravity.dot(self.state.x[i] - self.x0[i]))
+
+    @ti.kernel
+    def _energy_now(self):
+        self._energy_sum()
+
+    def energy_change(self) -> float:
+        """E(now) - E(0) of the fluid, removed particles included (the sum :meth:`check` makes),
+        in the current state, between a step's terms too; NaN without :meth:`track_energy`."""
+        if not self.n_start:
+            return float("nan")
+        self._energy_now()
+        return float(self.energy[None]) - self.ek0
 
     def check(self, dt: float) -> HealthReport:
         self._check()

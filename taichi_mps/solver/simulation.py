@@ -56,6 +56,10 @@ class StepInfo:
 # the phases of a step, in order, at whose ends a timer and the observers are called; "step"
 # is the end of the whole step (time and counters advanced, StepInfo in ``sim.last``)
 PHASES = ("grid", "explicit", "density_surface", "ppe_source", "cg", "pressure_gradient", "step")
+# the terms that move the fluid, each after the kernel that applies it: observers only (an
+# energy budget per term, :mod:`.energy_terms`); "explicit" ends after the first two,
+# "pressure_gradient" after the last three (those that run)
+TERMS = ("gravity_viscosity", "collision", "pressure", "fluid_collision", "shifting")
 
 
 def _no_mark(phase):
@@ -257,7 +261,7 @@ class Simulation:
     def add_observer(self, observer: Callable[["Simulation", str], None]):
         """Call ``observer(sim, phase)`` at the end of every phase of every step (:data:`PHASES`:
         "cg" is after the solve and before negative pressures are clamped, "step" after the
-        counters advanced).  An observer reads the state (``to_numpy``, the PPE's fields) and
+        counters advanced) and after each term that moves the fluid (:data:`TERMS`).  An observer reads the state (``to_numpy``, the PPE's fields) and
         must not change it; it is how a trace follows a run without patching the step."""
         self._observers.append(observer)
 
@@ -276,6 +280,16 @@ class Simulation:
                 ob(self, phase)
         return mark
 
+    def _term_marker(self):
+        if not self._observers:
+            return _no_mark
+        observers = tuple(self._observers)
+
+        def term(name):
+            for ob in observers:
+                ob(self, name)
+        return term
+
     def step(self, dt: Optional[float] = None, timer=None) -> StepInfo:
         """Advance one semi-implicit step (see :mod:`.step` for the sequence).
 
@@ -286,6 +300,7 @@ class Simulation:
         p = self.params
         dt = self.choose_dt() if dt is None else float(dt)
         mark = self._marker(timer) or _no_mark
+        term = self._term_marker()
         self.undo_buffer.save()
         if self.reaction is not None:
             self.reaction.commit()  # the previous step was accepted
@@ -293,8 +308,10 @@ class Simulation:
         removed = self.refresh_neighbours()
         mark("grid")
         self.workers.kernels.explicit(dt)
+        term("gravity_viscosity")
         if p.collision:
             self.workers.kernels.collision(dt)
+            term("collision")
         mark("explicit")
         # the explicit move took every particle to r*: check the skin again (the workers
         # are replaced if the list grows, so each phase below reads the current bundle)
@@ -312,10 +329,13 @@ class Simulation:
         if p.clamp_negative:
             w.kernels.clamp_negative()
         w.kernels.correct(dt)
+        term("pressure")
         if w.collision is not None:
             w.collision.collide(dt)
+            term("fluid_collision")
         if w.shifting is not None:
             w.shifting.shift(dt)
+            term("shifting")
         mark("pressure_gradient")
         health = self.health.check(dt)
         removed += health.leaked
