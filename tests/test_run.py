@@ -28,12 +28,13 @@ def test_cli_run_writes_documented_outputs(tmp_path):
     assert {"p_bottom", "surface_height", "surface_median", "fluid_count"} <= set(cols)
     assert cols["t"] == pytest.approx([0.0, 0.02, 0.04, 0.06, 0.08, 0.1], abs=1e-9)
     assert all(n == 400 for n in cols["n_fluid"]) and cols["n_removed"][-1] == 0
-    # the bottom pressure is already hydrostatic (rho g H = 4905 Pa) within a few percent
-    assert abs(np.mean(cols["p_bottom"][1:]) / 4905.0 - 1) < 0.05
+    # the bottom pressure is already hydrostatic (rho g (H + l0/2) = 5027.6 Pa at the first
+    # wall layer) within a few percent
+    assert abs(np.mean(cols["p_bottom"][1:]) / 5027.625 - 1) < 0.05
     s = json.loads((out / "summary.json").read_text())
     assert SUMMARY_KEYS <= set(s)
     assert s["status"] == "completed" and s["particles"] == {"fluid": 400, "wall": 144, "dummy": 160, "total": 704}
-    assert s["probes"]["p_bottom"]["reference"] == 4905.0
+    assert s["probes"]["p_bottom"]["reference"] == 5027.625
     from taichi_mps.solver.settings import Numerics
 
     assert s["config"]["numerics"]["source"] == Numerics().source  # the resolved default is recorded

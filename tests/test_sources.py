@@ -97,3 +97,29 @@ def test_divergence_source_is_the_guarded_corrected_divergence(dim, f64):
     assert np.abs(b[active] - rho / dt * div[active]).max() < 1e-8 * scale
     assert np.abs(div[active] - div_strict[active]).max() > 1e-3 * np.abs(div[active]).max()
 
+
+
+def _wendland_density(x, re):
+    """sum_{j != i} (1 - q)^4 (1 + 4 q), q = r / re < 1, brute force in float64."""
+    q = np.sqrt(((x[:, None] - x[None]) ** 2).sum(-1)) / re
+    return np.where((q > 0) & (q < 1), (1 - q) ** 4 * (1 + 4 * q), 0.0).sum(1)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_wendland_pnd_source_against_brute_force(dim, precision):
+    """With ``pnd_kernel = "wendland"`` the pnd source is -gamma rho/dt^2 (n_W - n0_W)/n0_W with
+    n_W Wendland's C2 density at re_lap (brute force, float64) and n0_W its ideal-lattice value
+    (an interior site of a large lattice).  Why it exists, the disorder bias of each weight:
+    ``benchmarks/density_bias.py``."""
+    l0, dt, rho, gamma = 0.1, 1e-3, 1000.0, 0.2
+    x, _ = _block(dim, 5)
+    b, active, _ = _source_b(x, np.zeros_like(x), dim, l0, dt, "pnd", gamma=gamma, pnd_kernel="wendland")
+    p = SolverParams(dim=dim, l0=l0, source="pnd", pnd_kernel="wendland")
+    re = 3.1 * l0
+    want = -gamma * rho / dt ** 2 * (_wendland_density(x, re) - p.n0_smooth) / p.n0_smooth
+    assert active.sum() > 0.1 * len(x)
+    tol = 1e-9 if precision == "f64" else 1e-4
+    assert np.allclose(b[active], want[active], rtol=tol, atol=tol * np.abs(want).max())
+    g = lattice(dim, 9 if dim == 2 else 7)
+    centre = np.all(np.abs(g - g.mean(0)) < 0.6, axis=1)
+    assert _wendland_density(g * l0, re)[centre] == pytest.approx(p.n0_smooth, rel=1e-12)

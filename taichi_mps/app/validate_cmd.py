@@ -104,7 +104,7 @@ def main(argv):
     a = p.parse_args(argv)
     sets = numerics_sets(p, a.sets, a.method)
     if sets and a.case in ("gradient", "onset", "hydrostatic"):
-        p.error(f"--set and --method apply to lobovsky, dambreak, spheric2, forces (and all), not to {a.case} "
+        p.error(f"--set and --method apply to lobovsky, dambreak, spheric2, forces, sloshing (and all), not to {a.case} "
                 f"(it compares the presets itself)")
     if a.realisations < 0:
         p.error(f"--realisations {a.realisations}: expected 0 or more")

@@ -10,7 +10,7 @@ Equation numbers are those of Iribe & Nakaza (the seed paper).
 import taichi as ti
 
 from .smallmat import inverse_guarded, sym_eigen_min
-from .weights import weight
+from .weights import weight, wendland
 
 SQRT2 = 2.0 ** 0.5
 # below this smallest eigenvalue a neighbourhood is too sparse for a normal: free surface
@@ -145,6 +145,21 @@ def number_density(nb: ti.template(), i, re, mask: ti.template()):
     """n_i = sum_{j != i} w_ij  (eq. (4))."""
     acc = ti.Struct(s=0.0)
     nb.for_each_neighbour(i, nb.state.x[i], re, mask, ti.static(_nd_body(re)), acc)
+    return acc.s
+
+
+def _smooth_nd_body(re):
+    @ti.func
+    def body(i, j, rij, r, acc: ti.template()):
+        acc.s += wendland(r, re)
+    return body
+
+
+@ti.func
+def smooth_density(nb: ti.template(), i, re, mask: ti.template()):
+    """sum_{j != i} W(|r_ij|), W Wendland's C2 weight (:func:`~.weights.wendland`)."""
+    acc = ti.Struct(s=0.0)
+    nb.for_each_neighbour(i, nb.state.x[i], re, mask, ti.static(_smooth_nd_body(re)), acc)
     return acc.s
 
 

@@ -10,6 +10,16 @@ Weight (Koshizuka & Oka 1996, Nucl. Sci. Eng. 123; Iribe & Nakaza eq. (3) as int
     n0 = sum_j w(|r_j|),      lambda = sum_j |r_j|^2 w(|r_j|) / sum_j w(|r_j|)
 
 are evaluated at an interior point of the square (2D) / cubic (3D) lattice of spacing l0.
+
+The smooth weight of the source's density error (``numerics.pnd_kernel = "wendland"``) is
+Wendland's C2 function (Wendland 1995, Adv. Comput. Math. 4, the 2D/3D C2 member)::
+
+    W(r) = (1 - q)^4 (1 + 4 q),   q = r / re < 1,
+
+which vanishes with its slope at re: for a smooth arrangement sum_j lap W(r_ij) tends to the
+integral of lap W over the support, zero, so random displacements of the particles (which
+raise a number density by 1/2 sum_j lap w sigma^2) bias it to second order much less than
+w = re/r - 1, whose slope is -1/re at the cut-off (docs/studies/2026-12-23-sloshing-energy.md).
 """
 
 import math
@@ -26,6 +36,22 @@ def weight(r, re):
     if r > 0.0 and r < re:
         w = re / r - 1.0
     return w
+
+
+@ti.func
+def wendland(r, re):
+    """W(r) = (1 - r/re)^4 (1 + 4 r/re) on (0, re), else 0 (Wendland 1995, C2)."""
+    w = 0.0
+    if r > 0.0 and r < re:
+        q = r / re
+        w = (1.0 - q) ** 4 * (1.0 + 4.0 * q)
+    return w
+
+
+def wendland_n0(dim: int, l0: float, re: float) -> float:
+    """sum_j W(|r_j|) on the ideal lattice (the reference of the smooth density)."""
+    q = np.linalg.norm(lattice_offsets(dim, l0, re), axis=1) / re
+    return float(((1.0 - q) ** 4 * (1.0 + 4.0 * q)).sum())
 
 
 @dataclass(frozen=True)

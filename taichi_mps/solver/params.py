@@ -12,7 +12,7 @@ import math
 from dataclasses import replace
 
 from ..errors import SettingError
-from ..mps.weights import lattice_constants
+from ..mps.weights import lattice_constants, wendland_n0
 from ..options import check_fields, declared
 from .methods import METHODS, method_settings
 from .settings import Numerics, Physics, check_rules
@@ -113,6 +113,11 @@ class _Resolved:
     @property
     def n0_nd(self) -> float:
         return lattice_constants(self.dim, self.l0, self.re_nd).n0
+
+    @property
+    def n0_smooth(self) -> float:
+        """The lattice's smooth density at re_lap (``pnd_kernel = "wendland"``)."""
+        return wendland_n0(self.dim, self.l0, self.re_lap)
 
     @property
     def n0_grad(self) -> float:

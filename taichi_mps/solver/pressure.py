@@ -13,7 +13,8 @@ get their highest-id particle pinned to ``p = 0`` (:meth:`PressureSystem.anchor`
 
 Source terms ``b`` (``n*``, ``u*`` after the explicit step):
 
-* ``pnd``        (eq. (8)/(21)):  b = -gamma rho/dt^2 (n* - n0)/n0
+* ``pnd``        (eq. (8)/(21)):  b = -gamma rho/dt^2 (n* - n0)/n0  (with ``pnd_kernel =
+  "wendland"``, n* and n0 are Wendland's smooth density at re_lap, :mod:`~taichi_mps.mps.weights`)
 * ``divergence`` (eq. (22)):      b = rho/dt div u*   (standard or corrected divergence)
 * ``mixed`` (Tanaka & Masunaga 2010, J. Comput. Phys. 229):
   b = rho/dt div u* - gamma rho/dt^2 (n* - n0)/n0  with a small gamma.
@@ -67,6 +68,8 @@ class PressureSystem(backend.FieldOwner):
         self.rho = p.rho
         self.compressibility = p.compressibility
         self.guard = p.guard
+        self.smooth_pnd = p.pnd_kernel == "wendland"
+        self.n0_smooth = p.n0_smooth if self.smooth_pnd else 0.0
         fb = self._open_fields()
         self.active = ti.field(ti.i32)
         self.surface = ti.field(ti.i32)
@@ -290,7 +293,11 @@ class PressureSystem(backend.FieldOwner):
                                                    M_SOLVE, corrected, self.guard)
                         b += self.rho / dt * div
                     if ti.static(mode != "divergence"):
-                        b -= gamma * self.rho / (dt * dt) * (self.state.n[i] - self.n0_nd) / self.n0_nd
+                        if ti.static(self.smooth_pnd):
+                            ns = operators.smooth_density(self.nb, i, self.re_lap, M_ALL)
+                            b -= gamma * self.rho / (dt * dt) * (ns - self.n0_smooth) / self.n0_smooth
+                        else:
+                            b -= gamma * self.rho / (dt * dt) * (self.state.n[i] - self.n0_nd) / self.n0_nd
             self.rhs[i] = -b
 
     # ---- the operator --------------------------------------------------------------------

@@ -20,6 +20,7 @@ from .methods import METHODS, NAMES as METHOD_NAMES, method_settings
 
 SOURCES = ("pnd", "divergence", "mixed", "hs", "ecs")
 GRADIENTS = ("standard", "corrected")
+PND_KERNELS = ("mps", "wendland")
 PRESSURE_GRADIENTS = ("standard", "corrected", "symmetric", "adjoint")
 PRECONDITIONERS = ("auto", "jacobi", "ssor", "twolevel")
 POLICIES = ("stop", "warn")
@@ -65,6 +66,9 @@ class Numerics:
                                 doc="gradient of the source's divergence: standard (eq. 1) or corrected (eq. 17)")
     gamma: Optional[float] = spec(None, kind=float, lo=0.0, hi=1.0, optional=True, group="PPE source",
                                   doc="relaxation of the pnd term; default 0.2 (pnd) / 0.05 (mixed)")
+    pnd_kernel: str = spec("mps", kind=str, choices=PND_KERNELS, group="PPE source",
+                           doc="density of the pnd term: mps (re/r - 1 at re_nd) or wendland (Wendland 1995 "
+                               "C2 at re_lap, little biased by particle disorder)")
     compressibility: float = spec(0.0, kind=float, lo=0.0, hi=1.0, units="1/Pa", group="PPE source",
                                   doc="quasi-compressible PPE diagonal term c rho/dt^2 p (as MPS-Basic)")
     clamp_negative: bool = spec(True, kind=bool, group="PPE source",
@@ -161,6 +165,7 @@ def _corrected_anywhere(get):
 # [numerics] keys that act only under other keys' values: (key, acts(get), where it acts)
 DEPENDENT = (
     ("gamma", lambda get: get("source") in ("pnd", "mixed"), 'numerics.source = "pnd" or "mixed"'),
+    ("pnd_kernel", lambda get: get("source") in ("pnd", "mixed"), 'numerics.source = "pnd" or "mixed"'),
     ("source_gradient", lambda get: get("source") in ("divergence", "mixed") or get("pressure_gradient") == "adjoint",
      'numerics.source = "divergence" or "mixed", or numerics.pressure_gradient = "adjoint"'),
     ("guard", _corrected_anywhere,

@@ -90,7 +90,8 @@ def run(out_dir, execute, quick=False, plots=True, reuse=False, sets=()):
     m = metrics(cols, scene)
     m["status"] = summ["status"]
     rep.text(f"Shipped scene `dam_break_2d` (l0 = {scene.particles.l0:g} m, {summ['particles']['fluid']} fluid "
-             f"particles), the package default method, to t = {end:g} s. Front data: `{FILE}` "
+             f"particles), the package default method{' with ' + ', '.join(sets) if sets else ''}, to t = "
+             f"{end:g} s. Front data: `{FILE}` "
              f"(header: sources). Points with Z < {WALL_FRACTION} x {m['z_wall']:g} (before the far wall).")
     rows = []
     for label, per in m["front"].items():

@@ -10,8 +10,9 @@ Cases (same tank, resolution and dt), each a ``numerics.method`` preset
 * ``classical``      -- Koshizuka & Oka's MPS as MPS-Basic runs it
 * ``default``        -- the package default
 
-Table (over the last half of the run): mean, std, drift and min/max of p/rho g H at the
-bottom-centre wall particle; mean surface error in l0 (highest particle, and the median of
+Table (over the last half of the run): mean, std, drift and min/max of the pressure at the
+bottom-centre wall particle over its exact value there, rho g (H + l0/2) (the first wall layer
+lies l0/2 below the floor; 2.5% above rho g H at H/l0 = 20); mean surface error in l0 (highest particle, and the median of
 column tops); mean |n/n0 - 1| of fluid particles; CG iterations per step.
 """
 import os
@@ -51,9 +52,10 @@ def run_case(scene_name, overrides, out_dir, execute, reuse=False):
 def statistics(scene, cols, depth):
     t = np.array(cols["t"])
     half = t >= t[-1] / 2
-    rho_g_h = scene.physics.rho * 9.81 * depth
-    pb = np.array(cols["p_bottom"]) / rho_g_h
     l0 = scene.particles.l0
+    # the probe reads the first wall layer's particle, l0/2 below the floor
+    exact = scene.physics.rho * 9.81 * (depth + 0.5 * l0)
+    pb = np.array(cols["p_bottom"]) / exact
     slope = np.polyfit(t[half], pb[half], 1)[0] if half.sum() > 2 else float("nan")
     surf = (np.array(cols["surface_height"])[half] - depth) / l0
     med = (np.array(cols["surface_median"])[half] - depth) / l0
@@ -92,7 +94,7 @@ def run(out_dir, execute, quick=False, plots=True, only=None, reuse=False):
         sc = load_scene(resolve_scene(name), over)
         rep.table(f"{label} tank: l0 = {sc.particles.l0} m, dt = {sc.numerics.dt} s, {sc.run.end_time} s "
                   f"simulated, depth {depth} m (statistics over the last half)",
-                  ["case", "status", "p/rho g H mean", "std", "drift /s", "min/max", "surface (highest) - H [l0]",
+                  ["case", "status", "p / rho g (H + l0/2) mean", "std", "drift /s", "min/max", "surface (highest) - H [l0]",
                    "surface (median) - H [l0]", "mean abs(n/n0 - 1)", "compression change", "CG it/step"], rows)
         if plots:
             _plot(rep, label, depth, {c: results[(label, c)] for c in CASES})
@@ -110,7 +112,7 @@ def _plot(rep, label, depth, res):
         b.plot(st["t"], st["surface"], lw=1, label=f"{case} (highest)")
     a.axhline(1.0, color="k", ls="--", lw=1)
     b.axhline(depth, color="k", ls="--", lw=1)
-    a.set_xlabel("t [s]"); a.set_ylabel("p / rho g H (bottom centre)"); a.legend(fontsize=8)
+    a.set_xlabel("t [s]"); a.set_ylabel("p / rho g (H + l0/2) (bottom centre)"); a.legend(fontsize=8)
     b.set_xlabel("t [s]"); b.set_ylabel("highest fluid particle [m]"); b.legend(fontsize=8)
     a.set_ylim(0, 2)
     fig.tight_layout()
@@ -126,7 +128,7 @@ def headline(results):
         if case != "default":
             continue
         std_max = 0.02 if label == "2D" else 0.01
-        out.append((f"rho g H, {label} tank", "bottom pressure mean / std [rho g H]",
+        out.append((f"rho g (H + l0/2), {label} tank", "first wall layer's pressure mean / std [exact]",
                     f"{st['mean']:.4f} / {st['std']:.4f}", f"1 +- 0.01 / <= {std_max:g}",
                     abs(st["mean"] - 1) <= 0.01 and st["std"] <= std_max and st["status"] == "completed"))
     return out

@@ -387,7 +387,8 @@ def run(out_dir, execute, quick=False, plots=True, reuse=False, l0_3d=(), realis
     planned = planned_runs(out_dir, quick, l0_3d, realisations, sets)
     cases = [(l0, sc, d) for kind, l0, sc, d in planned if kind == "3d"]
     shipped_l0, scene, run_dir = cases[-1]
-    rep.text(f"Reference data: `{ref}`. Shipped scene `dam_break_3d` (l0 = {shipped_l0:g} m), the package default method.")
+    rep.text(f"Reference data: `{ref}`. Shipped scene `dam_break_3d` (l0 = {shipped_l0:g} m), the package default "
+             f"method{' with ' + ', '.join(sets) if sets else ''}.")
     cols, summ = run_scene(scene, run_dir, execute, reuse=reuse, ignore=REUSE_IGNORE)
     depth = depth_gauges(scene)
     m = metrics(cols, exp, depth)
