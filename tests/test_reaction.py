@@ -63,6 +63,36 @@ def test_the_solids_impulse_is_what_the_fluid_lost_with_a_conserving_force(dim, 
         sim.release()
 
 
+@pytest.mark.parametrize("dim", [2, 3])
+def test_a_still_tank_balances_to_round_off_with_a_conserving_force(dim, precision):
+    """A tank filled at rest (the adjoint force, no shifting), 60 steps from p = 0 while the
+    pressure builds: P(T) - P(0) = M g T - J to round-off, and the walls then carry the weight
+    (the last interval's mean within 2% of M g: the water has settled to rest)."""
+    l0 = 0.025 if dim == 2 else 0.05
+    inner = [0.2] * (dim - 1) + [0.2]
+    fluid = builder.fluid_box([0.0] * dim, inner, l0)
+    walls = builder.tank([0.0] * dim, [0.2] * (dim - 1) + [0.3], l0)
+    x, kind = builder.combine(fluid, walls)
+    p = SolverParams.for_method("default", dim, l0, pressure_gradient="adjoint", shifting=False)
+    n = len(x)
+    mass = p.rho * l0 ** dim * int((kind == FLUID).sum())
+    sim = Simulation(x, kind, p, [-5 * l0] * dim, [0.2 + 5 * l0] * (dim - 1) + [0.8], loads=True)
+    try:
+        for _ in range(40):
+            sim.step(2e-3)
+        imp, _ = sim.take_impulse()
+        for _ in range(20):
+            sim.step(2e-3)
+        last, span = sim.take_impulse()
+        total = (imp + last).astype(np.float64).sum(0)
+        residual = _momentum(sim, n) - mass * np.array(p.gravity) * sim.time + total
+        scale = mass * 9.81 * sim.time
+        assert np.abs(residual).max() < (1e-9 if precision == "f64" else 2e-4) * scale, residual / scale
+        assert last.astype(np.float64).sum(0)[-1] / span == pytest.approx(-mass * 9.81, rel=0.02)
+    finally:
+        sim.release()
+
+
 def test_the_default_force_leaves_an_internal_residual(f64):
     """The same dam break with the default (corrected, minimum-pressure) force: its fluid pairs
     do not cancel, so the balance does not close -- the residual the run reports."""
