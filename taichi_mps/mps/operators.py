@@ -287,20 +287,26 @@ def neighbourhood_min(nb: ti.template(), i, phi: ti.template(), re, mask: ti.tem
 
 
 @ti.func
-def force_matrix_of(C: ti.template(), n0, corrected: ti.template(), guard):
+def force_matrix_of(C: ti.template(), n0, corrected: ti.template(), guard, support=0.0):
     """M_i of the pressure force from i's moment sum C_i (see :func:`pressure_gradient`):
-    C_i^{-1} n0 where the guard admits it (corrected), else d I."""
+    C_i^{-1} n0 where the guard admits it (corrected) and the neighbourhood's weakest direction
+    carries at least ``support`` of a full lattice's moment, lambda_min(d C_i / n0) >= support
+    (a flat surface's half neighbourhood: 0.5; a spray particle's few neighbours: little),
+    else d I."""
     d = ti.static(C.n)
     M = ti.Matrix.identity(float, d) * d
     if ti.static(corrected):
         inv, _good = moment_matrix_inverse(C, n0, guard)
         M = inv
+        if support > 0.0:
+            if sym_eigen_min(C / n0) * d < support:
+                M = ti.Matrix.identity(float, d) * d
     return M
 
 
 @ti.func
 def pressure_gradient(nb: ti.template(), i, p: ti.template(), re, n0, mask: ti.template(),
-                      corrected: ti.template(), guard):
+                      corrected: ti.template(), guard, support=0.0):
     """Pressure gradient with the minimum-pressure stabilisation (Koshizuka & Oka 1996).
 
     Eq. (1) or (17) applied to the differences ``p_j - p-hat_i`` where p-hat_i is the minimum
@@ -308,23 +314,24 @@ def pressure_gradient(nb: ti.template(), i, p: ti.template(), re, n0, mask: ti.t
 
         <grad p>_i = M_i (1/n0) sum_j (p_j - p-hat_i) r_ij w_ij / |r_ij|^2,
 
-    M_i = C_i^{-1} (corrected, where the guard admits C_i) or d I (standard).  A flat free
+    M_i = C_i^{-1} (corrected, where the guard and ``support`` admit C_i, :func:`force_matrix_of`)
+    or d I (standard).  A flat free
     surface's top particle (p = 0) sees half its neighbourhood, so the standard form gives it
     half the pressure gradient below it and the column below rises by about rho g l0 / 2.
     """
-    g, _M = pressure_gradient_terms(nb, i, p, re, n0, mask, corrected, guard)
+    g, _M = pressure_gradient_terms(nb, i, p, re, n0, mask, corrected, guard, support)
     return g
 
 
 @ti.func
 def pressure_gradient_terms(nb: ti.template(), i, p: ti.template(), re, n0, mask: ti.template(),
-                            corrected: ti.template(), guard):
+                            corrected: ti.template(), guard, support=0.0):
     """(<grad p>_i, M_i) of :func:`pressure_gradient`."""
     d = ti.static(nb.dim)
     p_hat = neighbourhood_min(nb, i, p, re, mask)
     acc = ti.Struct(g=ti.Vector.zero(float, d), C=ti.Matrix.zero(float, d, d))
     nb.for_each_neighbour(i, nb.state.x[i], re, mask, ti.static(_pgrad_body(p, p_hat, re, corrected)), acc)
-    M = force_matrix_of(acc.C, n0, corrected, guard)
+    M = force_matrix_of(acc.C, n0, corrected, guard, support)
     return M @ acc.g / n0, M
 
 

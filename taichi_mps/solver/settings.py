@@ -79,6 +79,9 @@ class Numerics:
                                       "(Khayyer & Gotoh 2008); adjoint (minus the source divergence's adjoint)")
     guard: float = spec(0.99, kind=float, lo=0.0, hi=1.0, group="pressure force",
                         doc="det C / (tr C/d)^d below which the corrected gradient falls back to eq. 1")
+    force_support: float = spec(0.0, kind=float, lo=0.0, hi=1.0, group="pressure force",
+                                doc="the corrected force falls back to eq. 1 where min eig(d C/n0) is below this "
+                                    "(half a neighbourhood: 0.5); 0: off")
     # linear solver
     cg_tol: Optional[float] = spec(None, kind=float, lo=0.0, lo_open=True, hi=1.0, optional=True,
                                    group="linear solver",
@@ -171,6 +174,7 @@ DEPENDENT = (
     ("guard", _corrected_anywhere,
      'a corrected gradient (numerics.pressure_gradient = "corrected", numerics.source_gradient = '
      '"corrected" with a divergence source, or numerics.shifting = true)'),
+    ("force_support", lambda get: get("pressure_gradient") == "corrected", 'numerics.pressure_gradient = "corrected"'),
     ("viscous_number", lambda get: get("courant") > 0, "numerics.courant > 0"),
     ("ssor_omega", lambda get: get("preconditioner") == "ssor", 'numerics.preconditioner = "ssor"'),
     ("shifting_coefficient", lambda get: get("shifting"), "numerics.shifting = true"),

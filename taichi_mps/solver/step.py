@@ -47,6 +47,7 @@ class StepKernels(backend.FieldOwner):
         self.lam_lap = p.lam_lap
         self.n0_grad = p.n0_grad
         self.guard = p.guard
+        self.force_support = p.force_support
         self.corrected_force = p.pressure_gradient == "corrected"
         self.symmetric_force = p.pressure_gradient == "symmetric"
         self.adjoint_force = p.pressure_gradient == "adjoint"
@@ -229,11 +230,12 @@ class StepKernels(backend.FieldOwner):
                                                               self.n0_grad, M_SOLVE)
                 elif ti.static(self.track):
                     g, M = operators.pressure_gradient_terms(self.nb, i, self.state.p, self.re_grad,
-                                                             self.n0_grad, M_SOLVE, self.corrected_force, self.guard)
+                                                             self.n0_grad, M_SOLVE, self.corrected_force, self.guard,
+                                                             self.force_support)
                     self.force_m[i] = M
                 else:
                     g = operators.pressure_gradient(self.nb, i, self.state.p, self.re_grad, self.n0_grad,
-                                                    M_SOLVE, self.corrected_force, self.guard)
+                                                    M_SOLVE, self.corrected_force, self.guard, self.force_support)
                 a = -g / self.rho
             self.acc[i] = a
 
