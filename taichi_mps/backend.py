@@ -7,6 +7,7 @@ annotation and every float literal in Taichi scope follow it, so physics code wr
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -60,12 +61,25 @@ def check_supported(device_arch: str, requested: str | None = None) -> None:
             f"updates); use --arch cpu, or cuda on an NVIDIA GPU")
 
 
+# Taichi takes its kernel cache with an exclusive lock file and, while one exists, neither reads
+# nor writes the cache (every kernel compiles again).  A process killed while it held the lock
+# (SIGKILL, out of memory) leaves the file for good; a dump holds it for seconds, so an older
+# one is stale.
+STALE_LOCK_S = 600.0
+
+
 def _cache_dir() -> str:
     base = os.environ.get("TAICHI_MPS_CACHE") or os.path.join(
         os.environ.get("XDG_CACHE_HOME") or os.path.join(Path.home(), ".cache"), "taichi_mps"
     )
     path = os.path.join(base, "ticache")
     os.makedirs(path, exist_ok=True)
+    lock = os.path.join(path, "ticache.lock")
+    try:
+        if time.time() - os.path.getmtime(lock) > STALE_LOCK_S:
+            os.remove(lock)
+    except OSError:
+        pass  # no lock, or another process removed it first
     return path
 
 

@@ -47,6 +47,28 @@ def test_init_sets_cache_and_skips_version_check():
     assert out.returncode == 0, out.stderr
 
 
+def test_a_stale_cache_lock_is_removed_and_a_live_one_kept(tmp_path, monkeypatch):
+    """A kernel-cache lock left by a killed process would keep Taichi from reading or writing
+    the cache for good: the cache directory drops one older than STALE_LOCK_S, and leaves a
+    fresh one (a dump in progress) alone."""
+    import os
+    import time
+
+    from taichi_mps import backend
+
+    monkeypatch.setenv("TAICHI_MPS_CACHE", str(tmp_path))
+    lock = tmp_path / "ticache" / "ticache.lock"
+    lock.parent.mkdir()
+    lock.write_text("")
+    backend._cache_dir()
+    assert lock.exists()
+    old = time.time() - backend.STALE_LOCK_S - 60
+    os.utime(lock, (old, old))
+    assert backend._cache_dir() == str(lock.parent)
+    assert not lock.exists()
+    assert backend._cache_dir() == str(lock.parent)   # and none is no error
+
+
 @functools.lru_cache(maxsize=None)
 def _vulkan_available():
     code = ("import taichi as ti\nti.init(arch=ti.vulkan, log_level=ti.ERROR)\n"

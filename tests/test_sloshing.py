@@ -64,7 +64,7 @@ def slosh(l0, dim=2, periods=1.4):
     return crossings, np.asarray(swings)
 
 
-@pytest.mark.parametrize("dim,l0", [(2, 0.01), (3, 0.02)])
+@pytest.mark.parametrize("dim,l0", [(2, 0.01), pytest.param(3, 0.02, marks=pytest.mark.slow)])  # 3D: suite time
 def test_first_mode_period_is_the_linear_theorys(f64, dim, l0):
     """h/l0 = 20 (2D) and 10 (3D): the period within 6% of 2 pi/sqrt(g k tanh kh) (measured
     0.949 and 0.956), the first crossing near T/4, and every half swing smaller than the one

@@ -16,10 +16,11 @@ Wendland's C2 function (Wendland 1995, Adv. Comput. Math. 4, the 2D/3D C2 member
 
     W(r) = (1 - q)^4 (1 + 4 q),   q = r / re < 1,
 
-which vanishes with its slope at re: for a smooth arrangement sum_j lap W(r_ij) tends to the
-integral of lap W over the support, zero, so random displacements of the particles (which
-raise a number density by 1/2 sum_j lap w sigma^2) bias it to second order much less than
-w = re/r - 1, whose slope is -1/re at the cut-off (docs/studies/2026-12-23-sloshing-energy.md).
+which vanishes with its slope at re.  Random displacements of the particles raise a number
+density by about 1/2 sum_j lap w(r_ij) sigma^2; for a weight that vanishes smoothly that sum
+tends to the integral of lap W over the support, zero, as the support widens, whereas
+w = re/r - 1 ends with the slope -1/re.  How much less W is biased at a given radius is
+measured by ``benchmarks/density_bias.py`` (docs/studies/2026-12-23-sloshing-energy.md).
 """
 
 import math

@@ -7,10 +7,10 @@ walls select k = pi/L) gives the first natural period
 
     T1 = 2 pi / sqrt(g k tanh(k h))
 
-(e.g. Ibrahim 2005, *Liquid sloshing dynamics*, eq. 1.27; Faltinsen & Timokha 2009), and an
-inviscid wave keeps its amplitude: with nu = 1e-6 m^2/s the viscous decay over three periods
-is far below 1% at these sizes (the boundary-layer estimate of Keulegan 1959 gives ~0.5% per
-period at L = 0.4 m).  The mode moves water from one side to the other, so the fluid's centre
+(e.g. Ibrahim 2005, *Liquid sloshing dynamics*; Faltinsen & Timokha 2009), and an inviscid
+wave keeps its amplitude.  With nu = 1e-6 m^2/s the boundary layers at the walls are
+sqrt(nu T1) ~ 0.9 mm thick, 0.4% of h = 0.2 m, and the decay they cause is of that order per
+period (Keulegan 1959, J. Res. NBS 63C): far below the 10% the amplitude target allows.  The mode moves water from one side to the other, so the fluid's centre
 of mass x_c(t) swings about L/2 with the mode's period and an amplitude proportional to a.
 
 What is measured (:func:`measure`), on a cell-centred lattice with the particles below the
