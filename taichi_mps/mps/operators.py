@@ -24,10 +24,10 @@ CONE_NORMAL_GUARD = 1e-3
 
 
 # ---- neighbour-sum bodies (closures over the field and the radius) ----------------------
-def _nd_body(re):
+def _nd_body(re, w=weight):
     @ti.func
     def body(i, j, rij, r, acc: ti.template()):
-        acc.s += weight(r, re)
+        acc.s += w(r, re)
     return body
 
 
@@ -148,18 +148,11 @@ def number_density(nb: ti.template(), i, re, mask: ti.template()):
     return acc.s
 
 
-def _smooth_nd_body(re):
-    @ti.func
-    def body(i, j, rij, r, acc: ti.template()):
-        acc.s += wendland(r, re)
-    return body
-
-
 @ti.func
 def smooth_density(nb: ti.template(), i, re, mask: ti.template()):
     """sum_{j != i} W(|r_ij|), W Wendland's C2 weight (:func:`~.weights.wendland`)."""
     acc = ti.Struct(s=0.0)
-    nb.for_each_neighbour(i, nb.state.x[i], re, mask, ti.static(_smooth_nd_body(re)), acc)
+    nb.for_each_neighbour(i, nb.state.x[i], re, mask, ti.static(_nd_body(re, wendland)), acc)
     return acc.s
 
 

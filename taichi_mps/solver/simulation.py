@@ -280,16 +280,6 @@ class Simulation:
                 ob(self, phase)
         return mark
 
-    def _term_marker(self):
-        if not self._observers:
-            return _no_mark
-        observers = tuple(self._observers)
-
-        def term(name):
-            for ob in observers:
-                ob(self, name)
-        return term
-
     def step(self, dt: Optional[float] = None, timer=None) -> StepInfo:
         """Advance one semi-implicit step (see :mod:`.step` for the sequence).
 
@@ -300,7 +290,7 @@ class Simulation:
         p = self.params
         dt = self.choose_dt() if dt is None else float(dt)
         mark = self._marker(timer) or _no_mark
-        term = self._term_marker()
+        term = self._marker(None) or _no_mark   # the terms: observers only, no timer
         self.undo_buffer.save()
         if self.reaction is not None:
             self.reaction.commit()  # the previous step was accepted

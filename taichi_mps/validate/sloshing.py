@@ -134,10 +134,8 @@ def measure(depth_ratio=0.5, h_l0=40, dim=2, numerics=None, periods=PERIODS, len
             de.append(h.energy_change)
             vmax.append(h.vmax)
     finally:
-        totals = budget.totals() if budget else {}
-        if budget:
-            ts, cum = budget.series()
         sim.release()
+    ts, cum = budget.series() if budget else ([], {})
     t, d, de = np.asarray(t), np.asarray(d), np.asarray(de)
     out = dict(dim=dim, depth_ratio=depth_ratio, h_l0=h_l0, l0=l0, fluid=n, T1=T, released=released,
                status=status, series=(t, d, de), steps=len(t) - 1,
@@ -155,15 +153,14 @@ def measure(depth_ratio=0.5, h_l0=40, dim=2, numerics=None, periods=PERIODS, len
     else:
         out["amplitude"] = float("nan")
     at = np.searchsorted(t, periods * T)
-    out["energy"] = 1.0 + float(de[min(at, len(de) - 1)]) / released if at < len(t) else float("nan")
+    out["energy"] = 1.0 + float(de[at]) / released if at < len(t) else float("nan")
     g = de / released
     out["growth"] = float(g.max())
     out["growth_time"] = float(t[int(g.argmax())])
-    if budget and len(ts):
+    out["terms"] = {}
+    if len(ts):
         j = min(np.searchsorted(ts, periods * T), len(ts) - 1)
         out["terms"] = {name: float(c[j]) / released for name, c in cum.items()}
-    else:
-        out["terms"] = {k: v / released for k, v in totals.items()}
     if "pressure" in out["terms"]:
         out["terms"]["projection"] = out["terms"]["gravity_viscosity"] + out["terms"]["pressure"]
     return out
