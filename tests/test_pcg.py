@@ -265,3 +265,47 @@ def test_convergence_is_declared_on_the_true_residual(precision):
         true = np.linalg.norm(b - A @ xs) / np.linalg.norm(b)
         assert info.residual == pytest.approx(true, rel=0.05, abs=tol * 0.05)
     assert info.converged and info.residual <= tol
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_hydrostatic_surface_values_enter_the_solve(dim, f64):
+    """numerics.surface_pressure = "hydrostatic": a flat surface's top particle, away from the
+    sides, holds rho |g| l0/2 (its outward normal is vertical); a side face's particle holds 0;
+    and the solve with these Dirichlet values and no source is the dense solve of
+    A p = c sum_{j Dirichlet} w_ij p_j (the values moved to the right-hand side)."""
+    if dim == 2:
+        x, kind, p, lo, hi = tank_2d(l0=0.05, width=0.5, depth=0.3, surface_pressure="hydrostatic")
+    else:
+        x, kind, p, lo, hi = tank_3d(l0=0.06, width=0.48, depth=0.24, surface_pressure="hydrostatic")
+    p = p.with_(cg_tol=1e-13, preconditioner="jacobi", surface_cone=False)
+    sim = Simulation(x, kind, p, lo, hi)
+    dt = 1e-3
+    sim.rebuild_neighbours()
+    sim.kernels.number_density()
+    sim.ppe.mark_rows(dt)
+    sim.ppe.source(dt, "divergence", False, 0.0)   # at rest: no source, only the surface values
+    info = sim.pcg.solve(sim.ppe, sim.state.p, sim.ppe.rhs, 1e-13, 5000)
+    assert info.converged
+    sim.ppe.set_dirichlet(sim.state.p)
+    got = sim.state.p.to_numpy()[:len(x)]
+    ps = sim.ppe.p_surface.to_numpy()[:len(x)]
+    surface = sim.ppe.surface.to_numpy()[:len(x)].astype(bool)
+    sim.release()
+
+    fluid = kind == FLUID
+    top = fluid & np.isclose(x[:, -1], x[fluid, -1].max())
+    span = x[fluid, :-1]
+    away = top & np.all((x[:, :-1] > span.min(0) + 2.5 * p.l0) & (x[:, :-1] < span.max(0) - 2.5 * p.l0), axis=1)
+    assert away.sum() > 0 and surface[top].all()
+    np.testing.assert_allclose(ps[away], p.rho * 9.81 * p.l0 / 2, rtol=1e-12)
+    assert np.all(ps[~surface] == 0) and np.all(ps[kind != FLUID] == 0)
+
+    A, active, _nd = assemble(x, kind, p, dt)
+    assert np.array_equal(~surface & ((kind == FLUID) | (kind == WALL)), active)
+    solve_set = np.flatnonzero((kind == FLUID) | (kind == WALL))
+    coef = 2 * p.dim / (lattice_constants(p.dim, p.l0, p.re_lap).lam * lattice_constants(p.dim, p.l0, p.re_lap).n0)
+    rhs = np.array([coef * sum(w * ps[j] for j, w in zip(*weights(x, i, p.re_lap, solve_set)) if not active[j])
+                    for i in np.flatnonzero(active)])
+    p_ref = np.linalg.solve(A, rhs)
+    assert np.abs(got[active] - p_ref).max() < 1e-8 * np.abs(p_ref).max()
+    np.testing.assert_array_equal(got[surface & fluid], ps[surface & fluid])

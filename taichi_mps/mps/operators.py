@@ -205,15 +205,35 @@ def scan_cone(nb: ti.template(), i, re, h, mask: ti.template()):
     nb.for_each_neighbour(i, nb.state.x[i], re, mask, ti.static(_normal_body(re)), acc)
     lam = _shape_eigen_min(acc.C, acc.s)
     empty = 1
+    n = _normal_of(acc)
+    if n.norm() > 0.0:
+        cone = ti.Struct(n=n, hit=0)
+        nb.for_each_neighbour(i, nb.state.x[i], 2.0 * h, mask, ti.static(_cone_body(h)), cone)
+        empty = 1 - cone.hit
+    return lam, empty
+
+
+@ti.func
+def _normal_of(acc: ti.template()):
+    """-C^{-1} g / |C^{-1} g| from a :func:`_normal_body` sum; zero without neighbours."""
+    out = ti.Vector.zero(float, ti.static(acc.g.n))
     if acc.s > 0.0:
         inv, _ok = inverse_guarded(acc.C, CONE_NORMAL_GUARD, 1.0)
         nu = -(inv @ acc.g)
         nn = nu.norm()
         if nn > 0.0:
-            cone = ti.Struct(n=nu / nn, hit=0)
-            nb.for_each_neighbour(i, nb.state.x[i], 2.0 * h, mask, ti.static(_cone_body(h)), cone)
-            empty = 1 - cone.hit
-    return lam, empty
+            out = nu / nn
+    return out
+
+
+@ti.func
+def surface_normal(nb: ti.template(), i, re, mask: ti.template()):
+    """The outward unit normal of :func:`scan_cone`, nu_i = -C_i^{-1} sum_j w_ij r_ij / |r_ij|^2
+    normalised (zero without neighbours)."""
+    d = ti.static(nb.dim)
+    acc = ti.Struct(g=ti.Vector.zero(float, d), C=ti.Matrix.zero(float, d, d), s=0.0)
+    nb.for_each_neighbour(i, nb.state.x[i], re, mask, ti.static(_normal_body(re)), acc)
+    return _normal_of(acc)
 
 
 @ti.func

@@ -40,6 +40,10 @@ METHODS = {
         "Iribe & Nakaza case 3: divergence source with the corrected gradient (eqs. 22, 17), standard force",
         dict(source="divergence", source_gradient="corrected", pressure_gradient="standard", guard=1e-3,
              **_SEED)),
+    "corrected_surface": Method(
+        "the default with the corrected force up to the free surface (guard 1e-3; eq. 1 where min eig(d C/n0) "
+        "< 0.4), Wendland's density in the pnd term and the surface particles at p = rho (-g . n) l0/2",
+        dict(guard=1e-3, force_support=0.4, pnd_kernel="wendland", surface_pressure="hydrostatic")),
 }
 
 NAMES = tuple(METHODS)

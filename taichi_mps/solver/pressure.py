@@ -69,6 +69,10 @@ class PressureSystem(backend.FieldOwner):
         self.compressibility = p.compressibility
         self.guard = p.guard
         self.smooth_pnd = p.pnd_kernel == "wendland"
+        # the Dirichlet value of a free-surface row (surface_pressure): 0, or rho (-g . n) l0/2
+        self.surface_head = p.surface_pressure == "hydrostatic"
+        self.gravity = ti.Vector(list(p.gravity))
+        self.half_l0 = 0.5 * p.l0
         self.n0_smooth = p.n0_smooth if self.smooth_pnd else 0.0
         fb = self._open_fields()
         self.active = ti.field(ti.i32)
@@ -77,6 +81,9 @@ class PressureSystem(backend.FieldOwner):
         self.rhs = ti.field(float)
         self.label = ti.field(ti.i32)
         fb.dense(ti.i, self.capacity).place(self.active, self.surface, self.diag, self.rhs, self.label)
+        if self.surface_head:
+            self.p_surface = ti.field(float)
+            fb.dense(ti.i, self.capacity).place(self.p_surface)
         self.changed = ti.field(ti.i32)
         fb.place(self.changed)
         if self.store_weights:
@@ -107,6 +114,12 @@ class PressureSystem(backend.FieldOwner):
                 act = 1 - surf
             self.surface[i] = surf
             self.active[i] = act
+            if ti.static(self.surface_head):
+                ps = 0.0
+                if k == FLUID and surf == 1:
+                    nrm = operators.surface_normal(self.nb, i, self.re_nd, M_ALL)
+                    ps = self.rho * ti.max(0.0, -self.gravity.dot(nrm)) * self.half_l0
+                self.p_surface[i] = ps
         for i in range(self.capacity):
             dg = 0.0
             touch = 0
@@ -298,7 +311,30 @@ class PressureSystem(backend.FieldOwner):
                             b -= gamma * self.rho / (dt * dt) * (ns - self.n0_smooth) / self.n0_smooth
                         else:
                             b -= gamma * self.rho / (dt * dt) * (self.state.n[i] - self.n0_nd) / self.n0_nd
+            if ti.static(self.surface_head):
+                if self.active[i]:
+                    acc = ti.Struct(s=0.0)
+                    self.nb.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
+                                               ti.static(self._dirichlet_body()), acc)
+                    b -= self.lap_coef * acc.s
             self.rhs[i] = -b
+
+    def _dirichlet_body(self):
+        re = self.re_lap
+
+        @ti.func
+        def body(i, j, rij, r, acc: ti.template()):
+            if self.active[j] == 0:
+                acc.s += weight(r, re) * self.p_surface[j]
+        return body
+
+    @ti.kernel
+    def set_dirichlet(self, p: ti.template()):
+        """p_i = the Dirichlet value on the free-surface rows (the solve holds them at 0)."""
+        for i in range(self.capacity):
+            if ti.static(self.surface_head):
+                if self.surface[i] and self.state.kind[i] == FLUID:
+                    p[i] = self.p_surface[i]
 
     # ---- the operator --------------------------------------------------------------------
     @ti.func

@@ -315,6 +315,8 @@ class Simulation:
         w.ppe.source(dt, p.source, p.source_gradient == "corrected", p.gamma)
         mark("ppe_source")
         info = self._solve()
+        if p.surface_pressure != "zero":
+            w.ppe.set_dirichlet(self.state.p)
         mark("cg")
         if p.clamp_negative:
             w.kernels.clamp_negative()
