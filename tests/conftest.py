@@ -1,8 +1,8 @@
 """Test configuration: ``--arch`` (default cpu) and one Taichi runtime per precision.
 
 Taichi can hold one runtime at a time, so tests that take the ``precision`` fixture are
-sorted by precision and the runtime is re-initialised only when it changes (each change
-recompiles the kernels, so it happens once per precision per session).
+sorted by precision; the runtime is torn down after every test
+(so that the kernel cache is written, :func:`_write_kernel_cache`) and initialised by the next.
 """
 import pytest
 
@@ -50,3 +50,15 @@ def f64(request):
     """For tests whose references need double precision."""
     use_backend(request.config.getoption("--arch"), "f64")
     return "f64"
+
+
+@pytest.fixture(autouse=True)
+def _write_kernel_cache():
+    """Taichi writes its offline kernel cache only when the runtime is torn down: resetting
+    after each test (its simulations released) lets the later tests, and the other xdist
+    worker, load the kernels they share instead of compiling them again (from an empty cache,
+    ~20% less suite time than one reset per module, which is ~13% less than none).  The next
+    test's backend fixture initialises Taichi again."""
+    yield
+    if backend.is_initialised():
+        backend.reset()

@@ -7,6 +7,8 @@ import imageio.v2 as imageio
 import numpy as np
 import pytest
 
+from taichi_mps import backend
+
 from taichi_mps.render import make_drawer
 from taichi_mps.render.ggui import ggui_available
 from taichi_mps.render.view import Camera3D, View2D
@@ -28,7 +30,7 @@ def made():
 
 
 def get_drawer(kind, dim, made, f64):
-    key = (kind, dim)
+    key = (kind, dim, backend.generation())   # a drawer's fields die with the runtime (conftest)
     if kind == "ggui" or key not in made:  # one GGUI window per process: make it anew
         made[key] = make_drawer(kind, W, H, 64, dim, warn=None)
         assert made[key].name == kind
