@@ -97,7 +97,7 @@ def test_the_step_energy_check_sums_what_the_budget_does(precision):
         sim.release()
 
 
-@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("dim", [2, pytest.param(3, marks=pytest.mark.slow)])  # 3D: suite time (one code path)
 def test_energy_terms_sum_to_the_step_and_free_fall_loses_half_g2dt2(dim, precision):
     """The per-term budget (solver/energy_terms.py) sums to E(end) - E(start) of every step
     (the health check's own sum) over a still tank's first steps; and particles

@@ -88,6 +88,7 @@ def test_bad_value_fails_the_sweep_up_front(tmp_path):
     assert r.returncode == 2 and "--zip" in r.stderr
 
 
+@pytest.mark.slow  # suite time: the local sweeps above cover the sweep logic; this, the scheduler hand-off
 def test_sweep_on_a_dask_local_cluster(tmp_path):
     distributed = pytest.importorskip("distributed")
     scene = tiny(tmp_path, PROBE)
