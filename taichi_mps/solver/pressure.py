@@ -6,8 +6,10 @@ Discretisation (Koshizuka & Oka 1996; Iribe & Nakaza eq. (2)): with ``c = 2d/(la
     (A p)_i = c [ (sum_{j in S} w_ij) p_i - sum_{j in U} w_ij p_j ] + alpha rho/dt^2 p_i = -b_i
 
 where S are the fluid and wall neighbours (dummies never take part) and U those of them
-that are unknowns; free-surface neighbours are Dirichlet ``p = 0`` and appear only on the
-diagonal.  ``A`` is symmetric, and positive definite once every connected cluster of
+that are unknowns; free-surface neighbours are Dirichlet rows and appear only on the
+diagonal: ``p = 0`` (Koshizuka & Oka 1996), or with ``surface_pressure = "hydrostatic"`` the
+still-water value half a spacing inside the surface, p_s = rho max(0, -g . n) l0/2, whose
+known contributions c w_ij p_s,j move to the right-hand side (A unchanged).  ``A`` is symmetric, and positive definite once every connected cluster of
 unknowns touches a Dirichlet row: clusters that do not (an enclosed pocket, a closed box)
 get their highest-id particle pinned to ``p = 0`` (:meth:`PressureSystem.anchor`).
 
