@@ -56,9 +56,8 @@ def f64(request):
 def _write_kernel_cache():
     """Taichi writes its offline kernel cache only when the runtime is torn down: resetting
     after each test (its simulations released) lets the later tests, and the other xdist
-    worker, load the kernels they share instead of compiling them again (from an empty cache,
-    ~20% less suite time than one reset per module, which is ~13% less than none).  The next
-    test's backend fixture initialises Taichi again."""
+    worker, load the kernels they share instead of compiling them again.  The next test's
+    backend fixture initialises Taichi again."""
     yield
     if backend.is_initialised():
         backend.reset()

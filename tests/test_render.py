@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from taichi_mps import backend
-
 from taichi_mps.render import make_drawer
 from taichi_mps.render.ggui import ggui_available
 from taichi_mps.render.view import Camera3D, View2D
