@@ -177,7 +177,7 @@ def _shape_eigen_min(C: ti.template(), s):
 
 @ti.func
 def scan_cone(nb: ti.template(), i, re, h, mask: ti.template()):
-    """(lambda_i, empty_i): the free-surface test of Marrone et al. (2010, Comput. Methods
+    """(lambda_i, empty_i, n_i): the free-surface test of Marrone et al. (2010, Comput. Methods
     Appl. Mech. Engrg. 199, section 3.2) on the MPS moment matrix.
 
     lambda_i is the smallest eigenvalue of d C_i / n_i (1 on an isotropic neighbourhood, about
@@ -199,7 +199,7 @@ def scan_cone(nb: ti.template(), i, re, h, mask: ti.template()):
     nor is a particle beside a one-particle vacancy (the particle beyond it, face-on, lies
     2 l0/3 from T; diagonally, (2, 1) l0 away lies 1.06 l0 from T).  Without neighbours
     (nu_i = 0) empty_i = 1.  The normal and lambda_i come from the neighbours within ``re``,
-    the cone from those within 2h."""
+    the cone from those within 2h; n_i is returned too (zero where nu_i = 0)."""
     d = ti.static(nb.dim)
     acc = ti.Struct(g=ti.Vector.zero(float, d), C=ti.Matrix.zero(float, d, d), s=0.0)
     nb.for_each_neighbour(i, nb.state.x[i], re, mask, ti.static(_normal_body(re)), acc)
@@ -210,7 +210,7 @@ def scan_cone(nb: ti.template(), i, re, h, mask: ti.template()):
         cone = ti.Struct(n=n, hit=0)
         nb.for_each_neighbour(i, nb.state.x[i], 2.0 * h, mask, ti.static(_cone_body(h)), cone)
         empty = 1 - cone.hit
-    return lam, empty
+    return lam, empty, n
 
 
 @ti.func

@@ -85,7 +85,9 @@ class PressureSystem(backend.FieldOwner):
         fb.dense(ti.i, self.capacity).place(self.active, self.surface, self.diag, self.rhs, self.label)
         if self.surface_head:
             self.p_surface = ti.field(float)
-            fb.dense(ti.i, self.capacity).place(self.p_surface)
+            # c sum_{j Dirichlet} w_ij p_s,j of each unknown row, summed by mark_rows' diagonal pass
+            self.rhs_surface = ti.field(float)
+            fb.dense(ti.i, self.capacity).place(self.p_surface, self.rhs_surface)
         self.changed = ti.field(ti.i32)
         fb.place(self.changed)
         if self.store_weights:
@@ -104,13 +106,14 @@ class PressureSystem(backend.FieldOwner):
             k = self.state.kind[i]
             act = 0
             surf = 0
+            nrm = ti.Vector.zero(float, self.dim)
             if k == FLUID or k == WALL:
                 surf = 0
                 if self.state.n[i] < self.beta_n0:
                     surf = 1
                 if ti.static(self.cone):
                     if k == FLUID and surf == 1:
-                        lam, empty = operators.scan_cone(self.nb, i, self.re_nd, self.cone_h, M_ALL)
+                        lam, empty, nrm = operators.scan_cone(self.nb, i, self.re_nd, self.cone_h, M_ALL)
                         if lam >= operators.CONE_EIGEN_MIN and empty == 0:
                             surf = 0
                 act = 1 - surf
@@ -119,14 +122,15 @@ class PressureSystem(backend.FieldOwner):
             if ti.static(self.surface_head):
                 ps = 0.0
                 if k == FLUID and surf == 1:
-                    nrm = operators.surface_normal(self.nb, i, self.re_nd, M_ALL)
+                    if ti.static(not self.cone):   # else the scan cone's normal, computed above
+                        nrm = operators.surface_normal(self.nb, i, self.re_nd, M_ALL)
                     ps = self.rho * ti.max(0.0, -self.gravity.dot(nrm)) * self.half_l0
                 self.p_surface[i] = ps
         for i in range(self.capacity):
             dg = 0.0
             touch = 0
             if self.active[i]:
-                acc = ti.Struct(s=0.0, touch=0)
+                acc = ti.Struct(s=0.0, touch=0, ds=0.0)
                 if ti.static(self.store_weights):
                     self._store_pair_weights(i, acc)
                 else:
@@ -134,6 +138,8 @@ class PressureSystem(backend.FieldOwner):
                                                ti.static(self._diag_body()), acc)
                 dg = self.lap_coef * acc.s + self.compressibility * self.rho / (dt * dt)
                 touch = acc.touch
+                if ti.static(self.surface_head):
+                    self.rhs_surface[i] = self.lap_coef * acc.ds
                 if dg <= 0.0:
                     # No fluid or wall neighbour at all: nothing to solve, p = 0.  Such a
                     # row is nobody's neighbour, so the other rows' reads of active[] in
@@ -169,6 +175,8 @@ class PressureSystem(backend.FieldOwner):
                     m += 1
                 else:
                     acc.touch = 1
+                    if ti.static(self.surface_head):
+                        acc.ds += w * self.p_surface[j]
         self.n_pair[i] = m - k0
 
     # ---- the entries, for preconditioners (with stored pair weights) ---------------------
@@ -195,9 +203,12 @@ class PressureSystem(backend.FieldOwner):
 
         @ti.func
         def body(i, j, rij, r, acc: ti.template()):
-            acc.s += weight(r, re)
+            w = weight(r, re)
+            acc.s += w
             if self.active[j] == 0:
                 acc.touch = 1
+                if ti.static(self.surface_head):
+                    acc.ds += w * self.p_surface[j]
         return body
 
     # ---- clusters without a Dirichlet row ------------------------------------------------
@@ -315,20 +326,8 @@ class PressureSystem(backend.FieldOwner):
                             b -= gamma * self.rho / (dt * dt) * (self.state.n[i] - self.n0_nd) / self.n0_nd
             if ti.static(self.surface_head):
                 if self.active[i]:
-                    acc = ti.Struct(s=0.0)
-                    self.nb.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
-                                               ti.static(self._dirichlet_body()), acc)
-                    b -= self.lap_coef * acc.s
+                    b -= self.rhs_surface[i]
             self.rhs[i] = -b
-
-    def _dirichlet_body(self):
-        re = self.re_lap
-
-        @ti.func
-        def body(i, j, rij, r, acc: ti.template()):
-            if self.active[j] == 0:
-                acc.s += weight(r, re) * self.p_surface[j]
-        return body
 
     @ti.kernel
     def set_dirichlet(self, p: ti.template()):
