@@ -5,7 +5,7 @@ import pytest
 from taichi_mps.scene import geometry as builder
 from taichi_mps.solver.params import SolverParams
 from taichi_mps.solver.simulation import Simulation
-from taichi_mps.state import FLUID, WALL
+from taichi_mps.state import DUMMY, FLUID, WALL
 from taichi_mps.mps.weights import lattice_constants
 
 from helpers import tank_2d, tank_3d
@@ -310,3 +310,46 @@ def test_hydrostatic_surface_values_enter_the_solve(dim, f64):
     p_ref = np.linalg.solve(A, rhs)
     assert np.abs(got[active] - p_ref).max() < 1e-8 * np.abs(p_ref).max()
     np.testing.assert_array_equal(got[surface & fluid], ps[surface & fluid])
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_extrapolated_surface_value_follows_the_last_pressure_gradient(dim, f64):
+    """numerics.surface_pressure = "extrapolated": a flat surface's top particle holds
+    -n . grad p l0/2 of the pressure it carries from the last step (Euler: grad p = rho (g - a)),
+    at most the hydrostatic rho |g| l0/2.  With a linear field of slope s rho |g| (the corrected
+    gradient differentiates it exactly) the value is min(s, 1) rho |g| l0/2: half the still value
+    under a surface accelerating down at g/2, the still value at rest and under a stiffer field,
+    0 in free fall (p = 0)."""
+    kw = dict(surface_pressure="extrapolated", guard=1e-3, force_support=0.4, surface_cone=False)
+    if dim == 2:
+        x, kind, p, lo, hi = tank_2d(l0=0.05, width=0.5, depth=0.3, **kw)
+    else:
+        x, kind, p, lo, hi = tank_3d(l0=0.06, width=0.48, depth=0.24, **kw)
+    sim = Simulation(x, kind, p, lo, hi)
+    fluid = kind == FLUID
+    z_top = x[fluid, -1].max()
+    top = fluid & np.isclose(x[:, -1], z_top)
+    span = x[fluid, :-1]
+    # away from the sides, whose corrected gradients see the side walls' pressures too
+    away = top & np.all((x[:, :-1] > span.min(0) + 2.5 * p.l0) & (x[:, :-1] < span.max(0) - 2.5 * p.l0), axis=1)
+    assert away.sum() > 0
+    still = p.rho * 9.81 * p.l0 / 2
+    got = {}
+    try:
+        for s in (0.0, 0.5, 1.0, 2.0):
+            st = sim.state_dict()
+            n = len(x)
+            pressure = np.zeros(len(st["p"]))
+            pressure[:n] = np.where(kind != DUMMY, s * p.rho * 9.81 * (z_top - x[:, -1]), 0.0)
+            st["p"] = pressure
+            sim.load_state_dict(st)
+            sim.rebuild_neighbours()
+            sim.kernels.number_density()
+            sim.ppe.mark_rows(1e-3)
+            got[s] = sim.ppe.p_surface.to_numpy()[:n]
+            assert sim.ppe.surface.to_numpy()[:n][top].all()
+    finally:
+        sim.release()
+    for s, ps in got.items():
+        np.testing.assert_allclose(ps[away], min(s, 1.0) * still, rtol=1e-9, atol=1e-9 * still)
+        assert np.all(ps >= 0) and np.all(ps <= still * (1 + 1e-12))

@@ -340,8 +340,16 @@ def pressure_gradient(nb: ti.template(), i, p: ti.template(), re, n0, mask: ti.t
 def pressure_gradient_terms(nb: ti.template(), i, p: ti.template(), re, n0, mask: ti.template(),
                             corrected: ti.template(), guard, support=0.0):
     """(<grad p>_i, M_i) of :func:`pressure_gradient`."""
+    return pressure_gradient_about(nb, i, p, neighbourhood_min(nb, i, p, re, mask), re, n0, mask, corrected,
+                                   guard, support)
+
+
+@ti.func
+def pressure_gradient_about(nb: ti.template(), i, p: ti.template(), p_hat, re, n0, mask: ti.template(),
+                            corrected: ti.template(), guard, support=0.0):
+    """(M_i (1/n0) sum_j (p_j - p_hat) r_ij w_ij / |r_ij|^2, M_i): :func:`pressure_gradient` about a
+    given reference p_hat (p_hat = p_i: the plain corrected gradient of p, exact for linear p)."""
     d = ti.static(nb.dim)
-    p_hat = neighbourhood_min(nb, i, p, re, mask)
     acc = ti.Struct(g=ti.Vector.zero(float, d), C=ti.Matrix.zero(float, d, d))
     nb.for_each_neighbour(i, nb.state.x[i], re, mask, ti.static(_pgrad_body(p, p_hat, re, corrected)), acc)
     M = force_matrix_of(acc.C, n0, corrected, guard, support)

@@ -8,7 +8,9 @@ Discretisation (Koshizuka & Oka 1996; Iribe & Nakaza eq. (2)): with ``c = 2d/(la
 where S are the fluid and wall neighbours (dummies never take part) and U those of them
 that are unknowns; free-surface neighbours are Dirichlet rows and appear only on the
 diagonal: ``p = 0`` (Koshizuka & Oka 1996), or with ``surface_pressure = "hydrostatic"`` the
-still-water value half a spacing inside the surface, p_s = rho max(0, -g . n) l0/2, whose
+still-water value half a spacing inside the surface, p_s = rho max(0, -g . n) l0/2, or with
+``"extrapolated"`` min(that, max(0, -n . grad p) l0/2) with grad p the corrected gradient of the
+last step's pressure (Euler: grad p = rho (g - Du/Dt); 0 at the first step); their
 known contributions c w_ij p_s,j move to the right-hand side (A unchanged).  ``A`` is symmetric, and positive definite once every connected cluster of
 unknowns touches a Dirichlet row: clusters that do not (an enclosed pocket, a closed box)
 get their highest-id particle pinned to ``p = 0`` (:meth:`PressureSystem.anchor`).
@@ -71,8 +73,13 @@ class PressureSystem(backend.FieldOwner):
         self.compressibility = p.compressibility
         self.guard = p.guard
         self.smooth_pnd = p.pnd_kernel == "wendland"
-        # the Dirichlet value of a free-surface row (surface_pressure): 0, or rho (-g . n) l0/2
-        self.surface_head = p.surface_pressure == "hydrostatic"
+        # the Dirichlet value of a free-surface row (surface_pressure): 0, rho (-g . n) l0/2 or less
+        self.surface_head = p.surface_pressure != "zero"
+        # "extrapolated": the last step's pressure gradient at the surface instead of rho g (Euler:
+        # grad p = rho (g - Du/Dt), so an accelerating surface gets less than the still value)
+        self.extrapolate = p.surface_pressure == "extrapolated"
+        self.force_corrected = p.pressure_gradient == "corrected"
+        self.force_support = p.force_support
         self.gravity = ti.Vector(list(p.gravity))
         self.half_l0 = 0.5 * p.l0
         self.n0_smooth = p.n0_smooth if self.smooth_pnd else 0.0
@@ -125,6 +132,13 @@ class PressureSystem(backend.FieldOwner):
                     if ti.static(not self.cone):   # else the scan cone's normal, computed above
                         nrm = operators.surface_normal(self.nb, i, self.re_nd, M_ALL)
                     ps = self.rho * ti.max(0.0, -self.gravity.dot(nrm)) * self.half_l0
+                    if ti.static(self.extrapolate):
+                        # p holds the last step's solution here (the warm start)
+                        g, _M = operators.pressure_gradient_about(self.nb, i, self.state.p, self.state.p[i],
+                                                                  self.re_grad, self.n0_grad, M_SOLVE,
+                                                                  ti.static(self.force_corrected), self.guard,
+                                                                  self.force_support)
+                        ps = ti.min(ps, ti.max(0.0, -g.dot(nrm)) * self.half_l0)
                 self.p_surface[i] = ps
         for i in range(self.capacity):
             dg = 0.0

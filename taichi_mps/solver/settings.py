@@ -21,7 +21,7 @@ from .methods import METHODS, NAMES as METHOD_NAMES, method_settings
 SOURCES = ("pnd", "divergence", "mixed", "hs", "ecs")
 GRADIENTS = ("standard", "corrected")
 PND_KERNELS = ("mps", "wendland")
-SURFACE_PRESSURES = ("zero", "hydrostatic")
+SURFACE_PRESSURES = ("zero", "hydrostatic", "extrapolated")
 PRESSURE_GRADIENTS = ("standard", "corrected", "symmetric", "adjoint")
 PRECONDITIONERS = ("auto", "jacobi", "ssor", "twolevel")
 POLICIES = ("stop", "warn")
@@ -58,8 +58,9 @@ class Numerics:
     beta: float = spec(0.97, kind=float, lo=0.0, lo_open=True, hi=1.0, group="surface detection",
                        doc="free surface where n* < beta n0 (Koshizuka & Oka 1996)")
     surface_pressure: str = spec("zero", kind=str, choices=SURFACE_PRESSURES, group="surface detection",
-                                 doc="Dirichlet value of a free-surface particle: zero (Koshizuka & Oka 1996) or "
-                                     "hydrostatic, rho (-g . n) l0/2, the still value half a spacing inside the surface")
+                                 doc="Dirichlet value of a free-surface particle: zero (Koshizuka & Oka 1996); "
+                                     "hydrostatic, rho (-g . n) l0/2, the still value half a spacing inside the surface; "
+                                     "extrapolated, -n . grad p l0/2 of the last step's p, at most the hydrostatic value")
     surface_cone: bool = spec(True, kind=bool, group="surface detection",
                               doc="keep a particle interior if its scan cone holds a neighbour (Marrone et al. 2010, §3.2)")
     # PPE source
