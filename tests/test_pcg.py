@@ -335,10 +335,10 @@ def test_extrapolated_surface_value_follows_the_last_pressure_gradient(dim, f64)
     assert away.sum() > 0
     still = p.rho * 9.81 * p.l0 / 2
     got = {}
+    n = len(x)
     try:
         for s in (0.0, 0.5, 1.0, 2.0):
             st = sim.state_dict()
-            n = len(x)
             pressure = np.zeros(len(st["p"]))
             pressure[:n] = np.where(kind != DUMMY, s * p.rho * 9.81 * (z_top - x[:, -1]), 0.0)
             st["p"] = pressure

@@ -11,8 +11,8 @@ diagonal: ``p = 0`` (Koshizuka & Oka 1996), or with ``surface_pressure = "hydros
 still-water value half a spacing inside the surface, p_s = rho max(0, -g . n) l0/2, or with
 ``"extrapolated"`` min(that, max(0, -n . grad p) l0/2) with grad p the corrected gradient of the
 last step's pressure (Euler: grad p = rho (g - Du/Dt); 0 at the first step); their
-known contributions c w_ij p_s,j move to the right-hand side (A unchanged).  ``A`` is symmetric, and positive definite once every connected cluster of
-unknowns touches a Dirichlet row: clusters that do not (an enclosed pocket, a closed box)
+known contributions c w_ij p_s,j move to the right-hand side (A unchanged).  ``A`` is
+symmetric, and positive definite once every connected cluster of unknowns touches a Dirichlet row: clusters that do not (an enclosed pocket, a closed box)
 get their highest-id particle pinned to ``p = 0`` (:meth:`PressureSystem.anchor`).
 
 Source terms ``b`` (``n*``, ``u*`` after the explicit step):
@@ -133,12 +133,12 @@ class PressureSystem(backend.FieldOwner):
                         nrm = operators.surface_normal(self.nb, i, self.re_nd, M_ALL)
                     ps = self.rho * ti.max(0.0, -self.gravity.dot(nrm)) * self.half_l0
                     if ti.static(self.extrapolate):
-                        # p holds the last step's solution here (the warm start)
-                        g, _M = operators.pressure_gradient_about(self.nb, i, self.state.p, self.state.p[i],
-                                                                  self.re_grad, self.n0_grad, M_SOLVE,
-                                                                  ti.static(self.force_corrected), self.guard,
-                                                                  self.force_support)
-                        ps = ti.min(ps, ti.max(0.0, -g.dot(nrm)) * self.half_l0)
+                        if ps > 0.0:   # a value of 0 (vertical face, overhang) stays 0: no gradient pass
+                            # p holds the last step's solution here (the warm start)
+                            g, _M = operators.pressure_gradient_about(
+                                self.nb, i, self.state.p, self.state.p[i], self.re_grad, self.n0_grad, M_SOLVE,
+                                ti.static(self.force_corrected), self.guard, self.force_support)
+                            ps = ti.min(ps, ti.max(0.0, -g.dot(nrm)) * self.half_l0)
                 self.p_surface[i] = ps
         for i in range(self.capacity):
             dg = 0.0
