@@ -207,6 +207,14 @@ def is_initialised() -> bool:
     return _current is not None
 
 
+def serial_cheap_loops() -> bool:
+    """Whether loops with a few operations per particle run serially: on the CPU backend, where
+    dispatching a parallel task costs ~20-35 us (an empty parallel loop over 600 entries 66 us
+    against 33 us serial, BENCHMARKS.md entry 18) -- more than such a loop's work below ~10^5
+    particles.  Loops over neighbours stay parallel everywhere."""
+    return current()["device_arch"] in ("x64", "arm64")
+
+
 def np_real():
     """The numpy dtype matching the chosen precision."""
     return np.float64 if current()["precision"] == "f64" else np.float32

@@ -25,8 +25,9 @@ def test_bench_tiny_case_writes_json(tmp_path, f64, capsys):
     for key in ("case", "l0", "particles", "steps", "ms_per_step", "particle_steps_per_s",
                 "cg_iterations_mean", "cg_iterations_max", "ms_per_cg_iteration", "phases_ms",
                 "peak_rss_bytes", "field_bytes_per_particle", "particles_by_kind", "preconditioner",
-                "list_builds_per_step"):
+                "list_builds_per_step", "launches_per_step", "host_accesses_per_step"):
         assert key in case, key
+    assert case["launches_per_step"] >= 10 and case["host_accesses_per_step"] >= 1
     assert case["case"] == "mpsbasic_2d" and case["l0"] == 0.05 and case["steps"] == 3
     assert case["method"] == "classical" and case["dt"] == 2e-3
     assert case["particles"] == sum(case["particles_by_kind"].values())
@@ -35,6 +36,28 @@ def test_bench_tiny_case_writes_json(tmp_path, f64, capsys):
     # the phases account for the step (the rest is Python between them)
     assert sum(case["phases_ms"].values()) <= case["ms_per_step"] * 1.001
     assert sum(case["phases_ms"].values()) > 0.5 * case["ms_per_step"]
+
+
+def test_launch_counter_counts_launches_and_element_accesses_while_entered(f64):
+    import taichi as ti
+
+    f = ti.field(float, shape=4)
+
+    @ti.kernel
+    def bump():
+        for i in range(4):
+            f[i] += 1.0
+
+    with bench.LaunchCounter() as lc:
+        assert lc.available
+        for _ in range(3):
+            bump()
+        f[1] = 5.0
+        assert f[0] == 3.0 and f[1] == 5.0
+    bump()
+    _ = f[2]
+    # 3 launches; 1 write and 2 reads; nothing after the exit
+    assert lc.counts == {"launches": 3, "accesses": 3}
 
 
 def test_bench_case_is_a_normal_run(f64):

@@ -87,6 +87,42 @@ class PhaseTimer:
         self.t = now
 
 
+class LaunchCounter:
+    """Counts, while entered, Taichi kernel launches and host accesses to single field elements
+    (``f[i]`` read or written from Python: each is a launch of its own on the device).  It wraps
+    ``Kernel.__call__`` and the fields' ``__getitem__``/``__setitem__`` of Taichi 1.7; where those
+    are missing it counts nothing (``available`` False)."""
+
+    def __init__(self):
+        import importlib
+
+        kernel_impl = importlib.import_module("taichi.lang.kernel_impl")
+        self._patches = [(kernel_impl.Kernel, "__call__", "launches")]
+        for cls in (ti.ScalarField, ti.MatrixField):
+            self._patches += [(cls, "__getitem__", "accesses"), (cls, "__setitem__", "accesses")]
+        self.available = all(hasattr(c, n) for c, n, _ in self._patches)
+        self.counts = {"launches": 0, "accesses": 0}
+        self._saved = []
+
+    def __enter__(self):
+        if not self.available:
+            return self
+        for cls, name, what in self._patches:
+            orig = getattr(cls, name)
+            self._saved.append((cls, name, orig))
+
+            def counted(*args, _orig=orig, _what=what, **kwargs):
+                self.counts[_what] += 1
+                return _orig(*args, **kwargs)
+            setattr(cls, name, counted)
+        return self
+
+    def __exit__(self, *exc):
+        for cls, name, orig in reversed(self._saved):
+            setattr(cls, name, orig)
+        self._saved = []
+
+
 def run_case(case: Case, steps: int, warmup: int, preconditioner=None, skin=None) -> dict:
     x, kind, p, lo, hi = case.make()
     if preconditioner:
@@ -106,6 +142,12 @@ def run_case(case: Case, steps: int, warmup: int, preconditioner=None, skin=None
         its.append(info.solve.iterations)
     ti.sync()
     wall = time.perf_counter() - t0
+    # launches and host accesses per step, over a few more steps (the counting costs time)
+    counted = min(steps, 10)
+    with LaunchCounter() as lc:
+        for _ in range(counted):
+            sim.step()
+    per_step = {k: (v / counted if lc.available else None) for k, v in lc.counts.items()}
     n = int(len(x))
     counts = {k: int((kind == v).sum()) for k, v in (("fluid", 0), ("wall", 1), ("dummy", 2))}
     ms = wall / steps * 1e3
@@ -119,6 +161,7 @@ def run_case(case: Case, steps: int, warmup: int, preconditioner=None, skin=None
         "cg_iterations_mean": float(np.mean(its)), "cg_iterations_max": int(np.max(its)),
         "ms_per_cg_iteration": cg_ms / max(np.mean(its), 1e-9),
         "phases_ms": {k: v / steps * 1e3 for k, v in timer.totals.items()},
+        "launches_per_step": per_step["launches"], "host_accesses_per_step": per_step["accesses"],
         "peak_rss_bytes": rss, "field_bytes_per_particle": field_bytes(sim) / n,
         "unconverged": sim.unconverged,
     }
@@ -230,7 +273,7 @@ def main(argv):
     else:
         head = (f"{'case':15s} {'l0':>7s} {'method':>15s} {'particles':>9s} {'F/W/D':>16s} {'ms/step':>8s} "
                 f"{'p-steps/s':>10s} {'CG it':>6s} {'max':>5s} {'ms/it':>6s} {'M':>8s} {'lists':>5s}  "
-                f"phases % (grid expl dens src cg pgrad)  B/particle")
+                f"phases % (grid expl dens src cg pgrad)  B/particle  launch  access")
         print(head)
         for c in cases:
             r = run_case(c, a.steps, a.warmup, a.preconditioner, a.skin)
@@ -243,13 +286,18 @@ def main(argv):
                   f"{k['fluid']:>6d}/{k['wall']}/{k['dummy']:<5d} {r['ms_per_step']:8.2f} "
                   f"{r['particle_steps_per_s']:10.0f} {r['cg_iterations_mean']:6.1f} {r['cg_iterations_max']:5d} "
                   f"{r['ms_per_cg_iteration']:6.3f} {r['preconditioner']:>8s} {r['list_builds_per_step']:5.2f}  "
-                  f"{share}  {r['field_bytes_per_particle']:6.0f}", flush=True)
+                  f"{share}  {r['field_bytes_per_particle']:6.0f}  {_per(r['launches_per_step'])}  "
+                  f"{_per(r['host_accesses_per_step'])}", flush=True)
     if a.json:
         from ..io.atomic import write_json
 
         write_json(a.json, {"machine": machine(), "cases": results})
     failed = [r for r in results if a.check is not None and r["status"] != "completed"]
     return 3 if failed else 0
+
+
+def _per(v):
+    return "   n/a" if v is None else f"{v:6.1f}"
 
 
 def _count(least):

@@ -60,7 +60,7 @@ class PCG(backend.FieldOwner):
         self.batch = int(batch)
         self.nchunks = (self.capacity + _CHUNK - 1) // _CHUNK
         cpu = backend.current()["device_arch"] in ("x64", "arm64")
-        self.serial_cheap = cpu
+        self.serial_cheap = backend.serial_cheap_loops()
         # Measured on the 2-core machine (BENCHMARKS.md): a serial matvec beats the
         # parallel one at every size tried, 584 to 23,552 particles.
         self.serial_matvec = cpu if serial_matvec is None else bool(serial_matvec)
@@ -94,9 +94,11 @@ class PCG(backend.FieldOwner):
     @ti.kernel
     def _start(self, op: ti.template(), x: ti.template(), b: ti.template(), tol: float, max_it: ti.i32):
         # inactive rows (Dirichlet, dummy, removed) hold exactly 0 before anything reads x
+        ti.loop_config(serialize=self.serial_cheap)
         for i in range(self.capacity):
             if not op.active[i]:
                 x[i] = 0.0
+        ti.loop_config(serialize=self.serial_matvec)
         for c in range(self.nchunks):
             s_rz = 0.0
             s_rr = 0.0

@@ -30,6 +30,7 @@ class NeighbourList(backend.FieldOwner):
         self.grid = grid
         self.dim = state.dim
         self.capacity = state.capacity
+        self.serial_cheap = backend.serial_cheap_loops()
         self.radius = float(radius)
         self.max_entries = int(max_entries)
         fb = self._open_fields()
@@ -96,6 +97,7 @@ class NeighbourList(backend.FieldOwner):
         """Largest distance a particle has moved since the last build (inf for a
         non-finite position)."""
         self.moved[None] = 0.0
+        ti.loop_config(serialize=self.serial_cheap)
         for i in range(self.capacity):
             if self.state.kind[i] != REMOVED:
                 d = self.state.x[i] - self.x_ref[i]

@@ -58,6 +58,7 @@ class DynamicCollision(backend.FieldOwner):
     def __init__(self, state, nb, p):
         self.state, self.nb = state, nb
         self.dim, self.capacity = state.dim, state.capacity
+        self.serial_cheap = backend.serial_cheap_loops()
         self.l0 = p.l0
         self.e = p.restitution
         self.eta2 = (ETA_RATIO * p.l0) ** 2
@@ -94,6 +95,7 @@ class DynamicCollision(backend.FieldOwner):
 
     @ti.kernel
     def apply(self, dt: float):
+        ti.loop_config(serialize=self.serial_cheap)
         for i in range(self.capacity):
             if self.state.kind[i] == FLUID:
                 self.state.v[i] += self.du[i]

@@ -51,6 +51,7 @@ class HealthCheck(backend.FieldOwner):
         self.state = state
         self.before = before
         self.capacity = state.capacity
+        self.serial_cheap = backend.serial_cheap_loops()
         self.dim = state.dim
         self.l0 = float(l0)
         self.solids = []
@@ -109,6 +110,7 @@ class HealthCheck(backend.FieldOwner):
         self.vmax[None] = 0.0
         self.move[None] = 0.0
         self.leaked[None] = 0
+        ti.loop_config(serialize=self.serial_cheap)
         for i in range(self.capacity):
             k = self.state.kind[i]
             if k != REMOVED:
@@ -129,6 +131,7 @@ class HealthCheck(backend.FieldOwner):
         self._energy_sum()
         # the particle that moved most (a second pass keeps the result deterministic)
         self.fastest[None] = -1
+        ti.loop_config(serialize=self.serial_cheap)
         for i in range(self.capacity):
             if self.state.kind[i] == FLUID:
                 if (self.state.x[i] - self.before.x[i]).norm() == self.move[None]:
@@ -137,6 +140,7 @@ class HealthCheck(backend.FieldOwner):
     @ti.func
     def _energy_sum(self):
         self.energy[None] = 0.0
+        ti.loop_config(serialize=self.serial_cheap)
         for i in range(self.n_start):
             k = self.state.kind[i]
             if k == FLUID or k == REMOVED:

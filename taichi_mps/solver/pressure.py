@@ -36,6 +36,10 @@ from ..mps import operators
 from ..state import FLUID, M_ALL, M_SOLVE, WALL
 from ..mps.weights import weight
 
+# reach sweeps per launch in the anchoring: ordinary flows reach the fixed point in 2-3 sweeps,
+# so one launch and one read a step instead of one of each per sweep
+REACH_SWEEPS = 4
+
 
 @ti.data_oriented
 class PressureSystem(backend.FieldOwner):
@@ -55,6 +59,7 @@ class PressureSystem(backend.FieldOwner):
         self.state = state
         self.grid = grid
         self.nb = nb
+        self.serial_cheap = backend.serial_cheap_loops()
         self.store_weights = bool(store_weights) and hasattr(nb, "nbr")
         self.has_entries = self.store_weights
         self.dim = state.dim
@@ -226,8 +231,8 @@ class PressureSystem(backend.FieldOwner):
         return body
 
     # ---- clusters without a Dirichlet row ------------------------------------------------
-    @ti.kernel
-    def _spread_reach(self, reverse: ti.i32):
+    @ti.func
+    def _reach_sweep(self, reverse: ti.template()):
         # In-place sweeps in cell order: reach travels far within one sweep; the fixed
         # point (every row connected to a Dirichlet row) does not depend on the order.
         self.changed[None] = 0
@@ -242,23 +247,30 @@ class PressureSystem(backend.FieldOwner):
                     self.label[i] = 1
                     self.changed[None] = 1
 
+    @ti.kernel
+    def _reach_batch(self) -> ti.i32:
+        """REACH_SWEEPS sweeps, alternating direction, in one launch; then -1 if the last
+        one still changed a label (another batch is needed), else the number of rows no
+        Dirichlet row reaches, each labelled -(i+1) for the label sweeps."""
+        for k in ti.static(range(REACH_SWEEPS)):
+            self._reach_sweep(k % 2)
+        count = -1
+        if self.changed[None] == 0:
+            count = 0
+            # Unreached rows start at -(i+1); min-label propagation leaves every row of an
+            # unanchored cluster at -(largest id in it + 1): a unique representative.
+            for i in range(self.capacity):
+                if self.active[i] and self.label[i] == 0:
+                    self.label[i] = -(i + 1)
+                    count += 1
+        return count
+
     def _reach_body(self):
         @ti.func
         def body(i, j, rij, r, acc: ti.template()):
             if self.active[j] and self.label[j] == 1:
                 acc.s = 1
         return body
-
-    @ti.kernel
-    def _init_labels(self) -> ti.i32:
-        # Unreached rows start at -(i+1); min-label propagation leaves every row of an
-        # unanchored cluster at -(largest id in it + 1): a unique representative.
-        count = 0
-        for i in range(self.capacity):
-            if self.active[i] and self.label[i] == 0:
-                self.label[i] = -(i + 1)
-                count += 1
-        return count
 
     @ti.kernel
     def _spread_labels(self, reverse: ti.i32):
@@ -307,8 +319,11 @@ class PressureSystem(backend.FieldOwner):
         Returns the number of rows pinned (0 in every ordinary free-surface flow).
         :meth:`mark_rows` has seeded ``label`` (1: touches a Dirichlet row).
         """
-        self._sweep(self._spread_reach)
-        if self._init_labels() == 0:
+        for _ in range(4 * self.capacity + 4):
+            unreached = self._reach_batch()
+            if unreached >= 0:
+                break
+        if unreached == 0:
             return 0
         self._sweep(self._spread_labels)
         return self._pin()
@@ -346,6 +361,7 @@ class PressureSystem(backend.FieldOwner):
     @ti.kernel
     def set_dirichlet(self, p: ti.template()):
         """p_i = the Dirichlet value on the free-surface rows (the solve holds them at 0)."""
+        ti.loop_config(serialize=self.serial_cheap)
         for i in range(self.capacity):
             if ti.static(self.surface_head):
                 if self.surface[i] and self.state.kind[i] == FLUID:

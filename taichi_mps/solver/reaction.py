@@ -47,6 +47,7 @@ class Reaction(backend.FieldOwner):
         self.state = state
         self.dim = state.dim
         self.capacity = state.capacity
+        self.serial_cheap = backend.serial_cheap_loops()
         self.mass = p.rho * p.l0 ** p.dim
         self.volume = p.l0 ** p.dim
         fb = self._open_fields()
@@ -63,6 +64,7 @@ class Reaction(backend.FieldOwner):
     @ti.kernel
     def commit(self):
         """Add the last (accepted) step's impulse to the interval's."""
+        ti.loop_config(serialize=self.serial_cheap)
         for j in range(self.capacity):
             if self.is_solid(j):
                 self.impulse[j] += self.step[j]
@@ -71,11 +73,13 @@ class Reaction(backend.FieldOwner):
     @ti.kernel
     def discard(self):
         """Forget the last step's impulse (the step was undone)."""
+        ti.loop_config(serialize=self.serial_cheap)
         for j in range(self.capacity):
             self.step[j] = ti.Vector.zero(float, self.dim)
 
     @ti.kernel
     def _clear(self):
+        ti.loop_config(serialize=self.serial_cheap)
         for j in range(self.capacity):
             self.impulse[j] = ti.Vector.zero(float, self.dim)
 

@@ -41,6 +41,7 @@ class Shifting(backend.FieldOwner):
         """``surface``: the PPE's free-surface flags of the step (a field over particles)."""
         self.state, self.nb, self.surface = state, nb, surface
         self.dim, self.capacity = state.dim, state.capacity
+        self.serial_cheap = backend.serial_cheap_loops()
         self.re = p.re_nd
         self.n0 = p.n0_nd
         self.l0 = p.l0
@@ -105,6 +106,7 @@ class Shifting(backend.FieldOwner):
 
     @ti.kernel
     def apply(self):
+        ti.loop_config(serialize=self.serial_cheap)
         for i in range(self.capacity):
             if self.state.kind[i] == FLUID:
                 self.state.x[i] += self.dr[i]

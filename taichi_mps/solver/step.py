@@ -33,6 +33,7 @@ class StepKernels(backend.FieldOwner):
         to book the solids' loads in (none: not booked)."""
         self.state = state
         self.reaction = reaction
+        self.serial_cheap = backend.serial_cheap_loops()
         self.track = reaction is not None
         self.nb = nb
         self.dim = state.dim
@@ -92,6 +93,7 @@ class StepKernels(backend.FieldOwner):
                     lap = operators.laplacian(self.nb, j, self.state.v, self.re_lap, self.n0_lap, self.lam_lap,
                                               M_FLUID)
                     self.reaction.step[j] += (dt * self.reaction.mass * self.nu) * lap
+        ti.loop_config(serialize=self.serial_cheap)
         for i in range(self.capacity):
             if self.state.kind[i] == FLUID:
                 self.state.v[i] += dt * self.acc[i]
@@ -146,6 +148,7 @@ class StepKernels(backend.FieldOwner):
 
     @ti.kernel
     def _apply_collision(self, dt: float):
+        ti.loop_config(serialize=self.serial_cheap)
         for i in range(self.capacity):
             if self.state.kind[i] == FLUID:
                 self.state.v[i] += self.acc[i]
@@ -175,6 +178,7 @@ class StepKernels(backend.FieldOwner):
 
     @ti.kernel
     def clamp_negative(self):
+        ti.loop_config(serialize=self.serial_cheap)
         for i in range(self.capacity):
             self.state.p[i] = ti.max(self.state.p[i], 0.0)
 
@@ -186,6 +190,7 @@ class StepKernels(backend.FieldOwner):
         self._pressure_acceleration()
         if ti.static(self.track):
             self._book_pressure(dt * self.reaction.volume)
+        ti.loop_config(serialize=self.serial_cheap)
         for i in range(self.capacity):
             if self.state.kind[i] == FLUID:
                 du = dt * self.acc[i]
@@ -276,6 +281,7 @@ class StepKernels(backend.FieldOwner):
     @ti.kernel
     def max_speed(self) -> float:
         self.vmax[None] = 0.0
+        ti.loop_config(serialize=self.serial_cheap)
         for i in range(self.capacity):
             if self.state.kind[i] == FLUID:
                 ti.atomic_max(self.vmax[None], self.state.v[i].norm())

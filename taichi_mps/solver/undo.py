@@ -14,6 +14,7 @@ class StateBuffer(backend.FieldOwner):
     def __init__(self, state):
         self.state = state
         self.capacity = state.capacity
+        self.serial_cheap = backend.serial_cheap_loops()
         fb = self._open_fields()
         self.x = ti.Vector.field(state.dim, float)
         self.v = ti.Vector.field(state.dim, float)
@@ -24,6 +25,7 @@ class StateBuffer(backend.FieldOwner):
 
     @ti.kernel
     def save(self):
+        ti.loop_config(serialize=self.serial_cheap)
         for i in range(self.capacity):
             self.x[i] = self.state.x[i]
             self.v[i] = self.state.v[i]
@@ -32,6 +34,7 @@ class StateBuffer(backend.FieldOwner):
 
     @ti.kernel
     def restore(self):
+        ti.loop_config(serialize=self.serial_cheap)
         for i in range(self.capacity):
             self.state.x[i] = self.x[i]
             self.state.v[i] = self.v[i]
