@@ -19,13 +19,14 @@ A preconditioner is an object (one module each: :mod:`.jacobi`, :mod:`.ssor`,
 it is free; ``apply`` then replaces it (SSOR) or adds to it (two-level), and does nothing
 for Jacobi (``refines = False``).  A new preconditioner is one new module.
 
-The whole iteration runs on the device: one kernel launch performs ``batch`` CG iterations
-(statically unrolled), the convergence test is made on the device after every iteration,
-and once it passes the remaining iterations of the batch leave the iterate untouched.  The
-host reads a single flag per batch.  Dot products are reduced in fixed chunks whose sums
-are added serially, so a solve gives the same bits run after run whatever the thread
-schedule.  On the CPU backend every loop of the iteration runs serially: measured here,
-dispatching a parallel task costs more than it saves (BENCHMARKS.md).
+The whole iteration runs on the device, and the convergence test is made there after every
+iteration.  On the CPU backend every loop of the iteration runs serially (measured here,
+dispatching a parallel task costs more than it saves, BENCHMARKS.md), so one launch runs the
+iterations until convergence or ``max_it`` (``one_launch``).  Elsewhere one launch performs
+``batch`` iterations (statically unrolled: each loop a parallel task), once converged the rest
+of the batch leaves the iterate untouched, and the host reads a single flag per batch.  Dot
+products are reduced in fixed chunks whose sums are added serially, so a solve gives the same
+bits run after run whatever the thread schedule.
 """
 from dataclasses import dataclass
 
@@ -64,6 +65,8 @@ class PCG(backend.FieldOwner):
         # Measured on the 2-core machine (BENCHMARKS.md): a serial matvec beats the
         # parallel one at every size tried, 584 to 23,552 particles.
         self.serial_matvec = cpu if serial_matvec is None else bool(serial_matvec)
+        # with every loop serial, a solve is one launch (the batch then only bounds nothing)
+        self.one_launch = self.serial_matvec and self.serial_cheap
         fb = self._open_fields()
         self.r = ti.field(float)
         self.z = ti.field(float)
@@ -149,77 +152,91 @@ class PCG(backend.FieldOwner):
 
     @ti.kernel
     def _iterate(self, op: ti.template(), x: ti.template()):
-        for _k in ti.static(range(self.batch)):
-            # q = A d and d.q
-            ti.loop_config(serialize=self.serial_matvec)
-            for c in range(self.nchunks):
-                if not self.done[None]:
-                    s = 0.0
-                    lo, hi = self._chunk(c)
-                    for i in range(lo, hi):
-                        qi = 0.0
-                        if op.active[i]:
-                            qi = op.apply(self.d, i)
-                        self.q[i] = qi
-                        s += self.d[i] * qi
-                    self.part_a[c] = s
+        if ti.static(self.one_launch):
+            # every loop of an iteration is serial here: run them all, to convergence or
+            # max_it, in one serial task (no unrolled copies, no read per batch)
             ti.loop_config(serialize=True)
             for _ in range(1):
-                if not self.done[None]:
-                    dq = 0.0
-                    for c in range(self.nchunks):
-                        dq += self.part_a[c]
-                    self.alpha[None] = self.rz[None] / dq if dq > 0.0 else 0.0
-            # x += alpha d, r -= alpha q, z = M^-1 r, and r.z, r.r
-            ti.loop_config(serialize=self.serial_cheap)
-            for c in range(self.nchunks):
-                if not self.done[None]:
-                    alpha = self.alpha[None]
-                    s_rz = 0.0
-                    s_rr = 0.0
-                    lo, hi = self._chunk(c)
-                    for i in range(lo, hi):
-                        if op.active[i]:
-                            x[i] += alpha * self.d[i]
-                            ri = self.r[i] - alpha * self.q[i]
-                            zi = ri / op.diag[i]
-                            self.r[i] = ri
-                            self.z[i] = zi
-                            s_rz += ri * zi
-                            s_rr += ri * ri
-                    self.part_a[c] = s_rz
-                    self.part_b[c] = s_rr
-            if ti.static(self.pre.refines):
-                # z = M^-1 r replaces (SSOR) or adds to (two-level) the Jacobi z above, and
-                # r.z with it
-                if not self.done[None]:
-                    self.pre.apply(op, self.r, self.z)
-                ti.loop_config(serialize=self.serial_cheap)
-                for c in range(self.nchunks):
+                for _k in range(self.max_it[None]):
                     if not self.done[None]:
-                        s_rz = 0.0
-                        lo, hi = self._chunk(c)
-                        for i in range(lo, hi):
-                            s_rz += self.r[i] * self.z[i]
-                        self.part_a[c] = s_rz
-            ti.loop_config(serialize=True)
-            for _ in range(1):
-                if not self.done[None]:
-                    a = 0.0
-                    r = 0.0
-                    for c in range(self.nchunks):
-                        a += self.part_a[c]
-                        r += self.part_b[c]
-                    self.beta[None] = a / self.rz[None] if self.rz[None] > 0.0 else 0.0
-                    self.rz[None] = a
-                    self.rr[None] = r
-                    self.it[None] += 1
-                    if r <= self.target[None] or self.it[None] >= self.max_it[None]:
-                        self.done[None] = 1
-            # d = z + beta d (harmless once done: d is not used again)
+                        self._iteration(op, x)
+        else:
+            for _k in ti.static(range(self.batch)):
+                self._iteration(op, x)
+
+    @ti.func
+    def _iteration(self, op: ti.template(), x: ti.template()):
+        """One PCG iteration; once ``done`` it changes nothing."""
+        # q = A d and d.q
+        ti.loop_config(serialize=self.serial_matvec)
+        for c in range(self.nchunks):
+            if not self.done[None]:
+                s = 0.0
+                lo, hi = self._chunk(c)
+                for i in range(lo, hi):
+                    qi = 0.0
+                    if op.active[i]:
+                        qi = op.apply(self.d, i)
+                    self.q[i] = qi
+                    s += self.d[i] * qi
+                self.part_a[c] = s
+        ti.loop_config(serialize=True)
+        for _ in range(1):
+            if not self.done[None]:
+                dq = 0.0
+                for c in range(self.nchunks):
+                    dq += self.part_a[c]
+                self.alpha[None] = self.rz[None] / dq if dq > 0.0 else 0.0
+        # x += alpha d, r -= alpha q, z = M^-1 r, and r.z, r.r
+        ti.loop_config(serialize=self.serial_cheap)
+        for c in range(self.nchunks):
+            if not self.done[None]:
+                alpha = self.alpha[None]
+                s_rz = 0.0
+                s_rr = 0.0
+                lo, hi = self._chunk(c)
+                for i in range(lo, hi):
+                    if op.active[i]:
+                        x[i] += alpha * self.d[i]
+                        ri = self.r[i] - alpha * self.q[i]
+                        zi = ri / op.diag[i]
+                        self.r[i] = ri
+                        self.z[i] = zi
+                        s_rz += ri * zi
+                        s_rr += ri * ri
+                self.part_a[c] = s_rz
+                self.part_b[c] = s_rr
+        if ti.static(self.pre.refines):
+            # z = M^-1 r replaces (SSOR) or adds to (two-level) the Jacobi z above, and
+            # r.z with it
+            if not self.done[None]:
+                self.pre.apply(op, self.r, self.z)
             ti.loop_config(serialize=self.serial_cheap)
-            for i in range(self.capacity):
-                self.d[i] = self.z[i] + self.beta[None] * self.d[i]
+            for c in range(self.nchunks):
+                if not self.done[None]:
+                    s_rz = 0.0
+                    lo, hi = self._chunk(c)
+                    for i in range(lo, hi):
+                        s_rz += self.r[i] * self.z[i]
+                    self.part_a[c] = s_rz
+        ti.loop_config(serialize=True)
+        for _ in range(1):
+            if not self.done[None]:
+                a = 0.0
+                r = 0.0
+                for c in range(self.nchunks):
+                    a += self.part_a[c]
+                    r += self.part_b[c]
+                self.beta[None] = a / self.rz[None] if self.rz[None] > 0.0 else 0.0
+                self.rz[None] = a
+                self.rr[None] = r
+                self.it[None] += 1
+                if r <= self.target[None] or self.it[None] >= self.max_it[None]:
+                    self.done[None] = 1
+        # d = z + beta d (harmless once done: d is not used again)
+        ti.loop_config(serialize=self.serial_cheap)
+        for i in range(self.capacity):
+            self.d[i] = self.z[i] + self.beta[None] * self.d[i]
 
     @ti.kernel
     def _true_residual(self, op: ti.template(), x: ti.template(), b: ti.template()) -> float:

@@ -181,9 +181,9 @@ class Simulation:
             pre = SSOR(self.state.capacity, p.ssor_omega)
         else:
             pre = Jacobi()
-        # Two iterations a launch, not eight: each unrolled copy of the coarse solve costs
-        # ~2 s of JIT (batch 8: ~17 s to compile, batch 2: ~5 s, measured), and the extra
-        # launches cost ~0.1 ms each against a ~0.7 ms iteration.
+        # Where the PCG unrolls its batch (not on the CPU, which solves in one launch), two
+        # iterations a launch, not eight: each unrolled copy of the coarse solve costs ~2 s of
+        # JIT (batch 8: ~17 s to compile, batch 2: ~5 s, measured).
         batch = 2 if kind == "twolevel" else 8
         self.pcg = PCG(self.state.capacity, preconditioner=pre, batch=batch)
 
