@@ -17,9 +17,9 @@ from ..options import check_fields, declared
 from .methods import METHODS, method_settings
 from .settings import Numerics, Physics, check_rules
 
-# fluid + wall particles from which ``auto`` picks the two-level preconditioner (the
-# measured crossover lies between 1,698 and 5,888; BENCHMARKS.md entry 8)
-TWOLEVEL_MIN_UNKNOWNS = 3000
+# fluid + wall particles from which ``auto`` picks the two-level preconditioner (with the
+# solve in one launch the measured crossover lies between 384 and 722; BENCHMARKS.md entry 18)
+TWOLEVEL_MIN_UNKNOWNS = 600
 
 _SECTIONS = (Physics, Numerics)
 _PREFIX = {Physics: "physics", Numerics: "numerics"}
@@ -136,12 +136,11 @@ class _Resolved:
         and at least ``TWOLEVEL_MIN_UNKNOWNS`` fluid + wall particles (``unknowns``),
         Jacobi otherwise.
 
-        Measured (BENCHMARKS.md, entry 8): two-level PCG needs ~25 iterations at every size
-        from 584 to 125k particles, Jacobi 37 to 315; the step is 2.2x faster with it at
-        5,888 fluid + wall particles in 2D and 1.1-1.8x in every 3D case, but slower at
-        1,698 (18.5 vs 16.7 ms) and 384 (8.0 vs 4.5 ms), where Jacobi's few cheap
-        iterations beat the coarse solve's fixed cost.  Its coarse factorisation and
-        solves are serial: no use on a GPU."""
+        Measured (BENCHMARKS.md, entries 8 and 18): two-level PCG needs ~25 iterations at
+        every size from 584 to 125k particles, Jacobi 37 to 315; with the whole solve in one
+        launch the step is faster with it from 722 fluid + wall particles (3.25-3.31 vs
+        3.50-3.82 ms) and level at 384 (2.37-3.36 vs 2.26-2.64 ms).  Its coarse
+        factorisation and solves are serial: no use on a GPU."""
         if self.preconditioner != "auto":
             return self.preconditioner
         cpu = device_arch in ("x64", "arm64")

@@ -94,7 +94,7 @@ class Numerics:
     cg_max_iter: int = spec(2000, kind=int, lo=1, hi=10**7, group="linear solver",
                             doc="iterations per pressure solve")
     preconditioner: str = spec("auto", kind=str, choices=PRECONDITIONERS, group="linear solver",
-                               doc="auto: twolevel on the CPU from 3,000 unknowns, else jacobi (BENCHMARKS.md)")
+                               doc="auto: twolevel on the CPU from 600 unknowns, else jacobi (BENCHMARKS.md)")
     ssor_omega: float = spec(1.7, kind=float, lo=0.0, lo_open=True, hi=2.0, hi_open=True, group="linear solver",
                              doc="SSOR relaxation factor")
     pair_weights: bool = spec(True, kind=bool, group="linear solver",
