@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 
+from taichi_mps.linalg.pcg import PCG
 from taichi_mps.scene import geometry as builder
 from taichi_mps.solver.params import SolverParams
 from taichi_mps.solver.simulation import Simulation
@@ -41,9 +42,12 @@ def assemble(x, kind, p, dt):
     return A, active, nd
 
 
+@pytest.mark.parametrize("layout", ["backend", "gpu"])
 @pytest.mark.parametrize("preconditioner", ["jacobi", "ssor", "twolevel"])
 @pytest.mark.parametrize("dim", [2, pytest.param(3, marks=pytest.mark.slow)])  # 3D: slow (suite time)
-def test_pcg_matches_dense_solve(dim, preconditioner, f64):
+def test_pcg_matches_dense_solve(dim, preconditioner, layout, f64):
+    """Both loop layouts: the backend's (on the CPU the whole solve in one serial launch) and
+    the GPU's (parallel loops, batches of unrolled iterations), run here on the CPU."""
     case = tank_2d(l0=0.05, source="pnd") if dim == 2 else tank_3d(l0=0.06, width=0.24, depth=0.24, source="pnd")
     x, kind, p, lo, hi = case
     rng = np.random.default_rng(4)
@@ -53,6 +57,11 @@ def test_pcg_matches_dense_solve(dim, preconditioner, f64):
     # tested in test_surface.py)
     sim = Simulation(x, kind, p.with_(cg_tol=1e-13, preconditioner=preconditioner, surface_cone=False), lo, hi)
     assert sim.pcg.preconditioner == preconditioner
+    if layout == "gpu":
+        sim.pcg = PCG(sim.state.capacity, batch=sim.pcg.batch, preconditioner=sim.pcg.pre, gpu_layout=True)
+        assert not sim.pcg.one_launch
+    else:
+        assert sim.pcg.one_launch
     dt = 1e-3
     sim.rebuild_neighbours()
     sim.kernels.number_density()

@@ -52,19 +52,21 @@ class SolveInfo:
 class PCG(backend.FieldOwner):
     """Workspace (r, z, d, q and scalars) for vectors of length ``capacity``."""
 
-    def __init__(self, capacity: int, batch: int = 8, serial_matvec=None, preconditioner=None):
+    def __init__(self, capacity: int, batch: int = 8, serial_matvec=None, preconditioner=None,
+                 gpu_layout: bool = False):
         """``preconditioner``: an object as described in the module docstring (default
-        :class:`~.jacobi.Jacobi`)."""
+        :class:`~.jacobi.Jacobi`).  ``gpu_layout``: the GPU's loops (parallel, ``batch``
+        iterations a launch) whatever the backend, so that the CPU tests check them."""
         self.pre = preconditioner if preconditioner is not None else Jacobi()
         self.preconditioner = self.pre.name
         self.capacity = int(capacity)
         self.batch = int(batch)
         self.nchunks = (self.capacity + _CHUNK - 1) // _CHUNK
         cpu = backend.current()["device_arch"] in ("x64", "arm64")
-        self.serial_cheap = backend.serial_cheap_loops()
+        self.serial_cheap = backend.serial_cheap_loops() and not gpu_layout
         # Measured on the 2-core machine (BENCHMARKS.md): a serial matvec beats the
         # parallel one at every size tried, 584 to 23,552 particles.
-        self.serial_matvec = cpu if serial_matvec is None else bool(serial_matvec)
+        self.serial_matvec = (cpu if serial_matvec is None else bool(serial_matvec)) and not gpu_layout
         # with every loop serial, a solve is one launch (the batch then only bounds nothing)
         self.one_launch = self.serial_matvec and self.serial_cheap
         fb = self._open_fields()
