@@ -160,6 +160,31 @@ def test_neighbour_list_matches_brute_force(dim, f64):
 
 
 @pytest.mark.parametrize("dim", [2, 3])
+def test_inner_section_serves_the_smaller_radii_exactly(dim, f64):
+    from taichi_mps.search.nlist import NeighbourList
+
+    n = 700
+    re = 0.15 if dim == 2 else 0.2
+    inner = 0.6 * re
+    rng, x, kind, state, grid = random_cloud(22, n, dim, 0.0, 1.0, re)
+    short = NeighbourList(state, grid, re, 200 * n, inner, inner, 10)
+    short.build()
+    assert short.inner_needed > 10  # its section too small: it says what it needs
+    nl = NeighbourList(state, grid, re, 200 * n, inner, inner, short.inner_needed)
+    nl.build()
+    assert nl.inner_needed == short.inner_needed
+    col = Collector(grid, nl)
+    for r in (re, inner, 0.5 * re, 0.61 * re):   # 0.61 re: past the inner radius, the whole list
+        for mask in (M_ALL, M_FLUID):
+            col.collect(r, mask)
+            assert col.lists() == brute(x, kind, r, mask), (r, mask)
+    # the inner section holds exactly the pairs within its reach
+    ist, nbr = nl.istart.to_numpy(), nl.nbr.to_numpy()
+    rows = [sorted(nbr[nl.max_entries + ist[i]: nl.max_entries + ist[i + 1]].tolist()) for i in range(n)]
+    assert rows == brute(x, kind, inner, M_ALL)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
 def test_verlet_list_stays_exact_while_moves_are_under_half_the_skin(dim, f64):
     from taichi_mps.search.nlist import NeighbourList
 
@@ -214,11 +239,11 @@ def test_simulation_grows_an_undersized_list(f64):
 
     case = tank_2d(l0=0.05, dt=1e-3)
     ref, sim = make_sim(case), make_sim(case)
-    sim._make_workers(50)  # far too small
+    sim._make_workers(50, 50)  # far too small, the whole list and its inner section
     with warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always")
         sim.step()
     assert any("neighbour list grown" in str(m.message) for m in w)
-    assert sim.nlist.max_entries > 50
+    assert sim.nlist.max_entries > 50 and sim.nlist.max_inner > 50
     ref.step()
     assert np.array_equal(sim.state.x.to_numpy(), ref.state.x.to_numpy())

@@ -15,6 +15,11 @@ Entries are stored in the grid's visiting order (cells in a fixed order, ids sor
 each cell); the PPE then moves each row's matvec entries to its front by deterministic
 swaps, so sums over the list are reproducible run after run.  The capacity is fixed; ``build``
 returns the number of entries needed and the owner grows the list when it overflows.
+
+With ``inner_radius`` the list also keeps, in a second section, the pairs within
+``inner_radius + skin``: operators of radius at most ``inner_radius`` (number density,
+gradient, divergence, collision, shifting at 2.1 l0) walk that one, (2.4/3.4)^d of the entries
+in the default (half in 2D, a third in 3D), and the Laplacian's 3.1 l0 the whole list.
 """
 import taichi as ti
 
@@ -25,7 +30,12 @@ from ..state import M_ALL, M_DUMMY, M_SOLVE, REMOVED
 
 @ti.data_oriented
 class NeighbourList(backend.FieldOwner):
-    def __init__(self, state, grid, radius: float, max_entries: int):
+    def __init__(self, state, grid, radius: float, max_entries: int, inner_radius: float = 0.0,
+                 inner_reach: float = 0.0, max_inner: int = 0):
+        """``radius``: the list's reach (the largest operator radius plus the skin);
+        ``inner_radius`` (0: none): the largest operator radius the inner section serves,
+        ``inner_reach`` its reach (``inner_radius`` plus the same skin), room for ``max_inner``
+        entries."""
         self.state = state
         self.grid = grid
         self.dim = state.dim
@@ -33,6 +43,9 @@ class NeighbourList(backend.FieldOwner):
         self.serial_cheap = backend.serial_cheap_loops()
         self.radius = float(radius)
         self.max_entries = int(max_entries)
+        self.inner_radius = float(inner_radius)
+        self.inner_reach = float(inner_reach)
+        self.max_inner = int(max_inner) if inner_radius > 0.0 else 0
         fb = self._open_fields()
         self.count = ti.field(ti.i32)
         self.n_solve = ti.field(ti.i32)
@@ -41,8 +54,17 @@ class NeighbourList(backend.FieldOwner):
         fb.dense(ti.i, self.capacity + 1).place(self.start)
         self.block_sum = ti.field(ti.i32)
         fb.dense(ti.i, (self.capacity + BLOCK) // BLOCK + 1).place(self.block_sum)
+        # the whole list in [0, max_entries), the inner section after it
         self.nbr = ti.field(ti.i32)
-        fb.dense(ti.i, self.max_entries).place(self.nbr)
+        fb.dense(ti.i, self.max_entries + self.max_inner).place(self.nbr)
+        if self.max_inner:
+            self.icount = ti.field(ti.i32)
+            fb.dense(ti.i, self.capacity).place(self.icount)
+            self.istart = ti.field(ti.i32)
+            fb.dense(ti.i, self.capacity + 1).place(self.istart)
+            self.inner_need = ti.field(ti.i32)
+            fb.place(self.inner_need)
+        self.inner_needed = 0
         self.x_ref = ti.Vector.field(self.dim, float)
         fb.dense(ti.i, self.capacity).place(self.x_ref)
         self.moved = ti.field(float)
@@ -55,11 +77,30 @@ class NeighbourList(backend.FieldOwner):
             acc.n += 1
         return body
 
+    def _count_both_body(self):
+        reach2 = self.inner_reach * self.inner_reach
+
+        @ti.func
+        def body(i, j, rij, r, acc: ti.template()):
+            acc.n += 1
+            if rij.dot(rij) < reach2:   # the grid's own test at the inner reach (the fill's)
+                acc.m += 1
+        return body
+
     def _fill_body(self):
         @ti.func
         def body(i, j, rij, r, acc: ti.template()):
             if acc.k < self.max_entries:
                 self.nbr[acc.k] = j
+            acc.k += 1
+        return body
+
+    def _fill_inner_body(self):
+        base = self.max_entries
+
+        @ti.func
+        def body(i, j, rij, r, acc: ti.template()):
+            self.nbr[base + acc.k] = j
             acc.k += 1
         return body
 
@@ -69,28 +110,50 @@ class NeighbourList(backend.FieldOwner):
         # (the owner grows it and builds again)
         for i in range(self.capacity):
             n = 0
+            m = 0
             if self.state.kind[i] != REMOVED:
-                acc = ti.Struct(n=0)
-                self.grid.for_each_neighbour(i, self.state.x[i], self.radius, M_ALL,
-                                             ti.static(self._count_body()), acc)
+                acc = ti.Struct(n=0, m=0)
+                if ti.static(self.max_inner):
+                    self.grid.for_each_neighbour(i, self.state.x[i], self.radius, M_ALL,
+                                                 ti.static(self._count_both_body()), acc)
+                else:
+                    self.grid.for_each_neighbour(i, self.state.x[i], self.radius, M_ALL,
+                                                 ti.static(self._count_body()), acc)
                 n = acc.n
+                m = acc.m
             self.count[i] = n
+            if ti.static(self.max_inner):
+                self.icount[i] = m
         exclusive_scan(self.count, self.start, self.block_sum, self.capacity)
+        if ti.static(self.max_inner):
+            exclusive_scan(self.icount, self.istart, self.block_sum, self.capacity)
         # fluid and wall neighbours first, then dummies: the PPE reads only the first part
         for i in range(self.capacity):
             self.x_ref[i] = self.state.x[i]
-            if self.state.kind[i] != REMOVED and self.start[self.capacity] <= self.max_entries:
+            fits = self.start[self.capacity] <= self.max_entries
+            if ti.static(self.max_inner):
+                fits = fits and self.istart[self.capacity] <= self.max_inner
+            if self.state.kind[i] != REMOVED and fits:
                 acc = ti.Struct(k=self.start[i])
                 self.grid.for_each_neighbour(i, self.state.x[i], self.radius, M_SOLVE,
                                              ti.static(self._fill_body()), acc)
                 self.n_solve[i] = acc.k - self.start[i]
                 self.grid.for_each_neighbour(i, self.state.x[i], self.radius, M_DUMMY,
                                              ti.static(self._fill_body()), acc)
+                if ti.static(self.max_inner):
+                    acc2 = ti.Struct(k=self.istart[i])
+                    self.grid.for_each_neighbour(i, self.state.x[i], self.inner_reach, M_ALL,
+                                                 ti.static(self._fill_inner_body()), acc2)
+        if ti.static(self.max_inner):
+            self.inner_need[None] = self.istart[self.capacity]
         return self.start[self.capacity]
 
     def build(self) -> int:
-        """Rebuild from the grid; returns the entries needed (> max_entries: not filled)."""
-        return int(self._build())
+        """Rebuild from the grid; returns the entries needed (> max_entries: not filled), and
+        leaves the inner section's in ``inner_need`` (> max_inner: neither is filled)."""
+        need = int(self._build())
+        self.inner_needed = int(self.inner_need[None]) if self.max_inner else 0
+        return need
 
     @ti.kernel
     def max_move(self) -> float:
@@ -109,8 +172,15 @@ class NeighbourList(backend.FieldOwner):
 
     @ti.func
     def for_each_neighbour(self, i, xi, re, mask: ti.template(), body: ti.template(), acc: ti.template()):
-        """Same contract as :meth:`NeighbourGrid.for_each_neighbour`; ``re <= radius``."""
-        for k in range(self.start[i], self.start[i + 1]):
+        """Same contract as :meth:`NeighbourGrid.for_each_neighbour`; ``re <= radius``.  A
+        radius within ``inner_radius`` walks the inner section (same pairs, fewer entries)."""
+        k0 = self.start[i]
+        k1 = self.start[i + 1]
+        if ti.static(self.max_inner):
+            if re <= self.inner_radius:
+                k0 = self.max_entries + self.istart[i]
+                k1 = self.max_entries + self.istart[i + 1]
+        for k in range(k0, k1):
             j = self.nbr[k]
             if (mask >> self.state.kind[j]) & 1:
                 rij = self.state.x[j] - xi

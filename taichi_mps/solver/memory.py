@@ -9,6 +9,8 @@ neighbour-list and coarse-band capacities from here), field by field:
   fields a 2D and a 3D dam break allocate, f64 and f32, ``tests/test_memory.py``);
 * per neighbour-list entry: the neighbour index (i32) and, with ``numerics.pair_weights``,
   the stored PPE weight (a real); the list holds ``reserve x`` the ideal lattice's count;
+  its inner section (the smaller radii plus the skin) an index per entry, with the same
+  reserve, and a count and a start per particle;
 * per grid cell: the cell counts and starts (i32);
 * the two-level preconditioner: its band (a real per entry), a cell map and a work vector;
   the band holds ``n_coarse (bw + 1)`` entries (:mod:`taichi_mps.linalg.twolevel`), with the
@@ -102,6 +104,9 @@ def field_bytes(n: int, dim: int, params, precision: str, cells: int, preconditi
         fields += n * (2 * dim + dim * dim) * r
     fields += list_bytes(list_entries(n, dim, params.l0, params.re_max + params.skin), params.pair_weights,
                          precision)
+    small = max(params.re_nd, params.re_grad)
+    if small < params.re_max - 1e-12 * params.l0:   # the list's inner section (Simulation)
+        fields += 4 * list_entries(n, dim, params.l0, small + params.skin) + 8 * n
     fields += GRID_BYTES_PER_CELL * cells
     if preconditioner == "twolevel":
         fields += band_bytes(initial_band(n), n, cells, precision)

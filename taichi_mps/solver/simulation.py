@@ -108,6 +108,10 @@ class Simulation:
         self.state.load(x, kind, v=v)
         self.skin = params.skin
         self.radius = params.re_max + self.skin
+        # the list's inner section serves the operators of the smaller radii (number density,
+        # gradient: 2.1 l0 against the Laplacian's 3.1 by default); none where they are equal
+        small = max(params.re_nd, params.re_grad)
+        self.inner_radius = small if small < params.re_max - 1e-12 * params.l0 else 0.0
         self.list_builds = 0
         self._list_valid = False
         self.grid = NeighbourGrid(self.state, domain_lo, domain_hi, self.radius)
@@ -119,7 +123,9 @@ class Simulation:
         self.workers = None
         self.pcg = None
         self.coarse = None
-        self._make_workers(memory.list_entries(self.state.capacity, self.dim, params.l0, self.radius))
+        self._make_workers(memory.list_entries(self.state.capacity, self.dim, params.l0, self.radius),
+                           memory.list_entries(self.state.capacity, self.dim, params.l0,
+                                               self.inner_radius + self.skin) if self.inner_radius else 0)
         self.time = 0.0
         self.steps = 0
         self.removed = 0
@@ -137,12 +143,14 @@ class Simulation:
         # Particles outside the domain at start are removed now, not in the middle of a step.
         self.removed += self.rebuild_neighbours()
 
-    def _make_workers(self, entries: int):
-        """The neighbour list and everything that reads it (rebuilt whole when the list grows)."""
+    def _make_workers(self, entries: int, inner_entries: int = 0):
+        """The neighbour list (``entries``, and ``inner_entries`` in its inner section) and
+        everything that reads it (rebuilt whole when the list grows)."""
         p = self.params
         if self.workers is not None:
             self.workers.release()
-        nlist = NeighbourList(self.state, self.grid, self.radius, entries)
+        nlist = NeighbourList(self.state, self.grid, self.radius, entries, self.inner_radius,
+                              self.inner_radius + self.skin, inner_entries)
         ppe = PressureSystem(self.state, self.grid, nlist, p, store_weights=p.pair_weights)
         self.workers = Workers(nlist=nlist, ppe=ppe, kernels=StepKernels(self.state, nlist, p, self.reaction),
                                shifting=Shifting(self.state, nlist, ppe.surface, p) if p.shifting else None,
@@ -223,16 +231,20 @@ class Simulation:
         self._list_valid = False
 
     def _build_list(self):
-        need = self.nlist.build()
-        if need > self.nlist.max_entries:
+        nl = self.nlist
+        need = nl.build()
+        inner = nl.inner_needed
+        if need > nl.max_entries or inner > nl.max_inner:
             import warnings
 
-            grow = int(need * 1.25) + 64
-            memory.check_growth("neighbour list", memory.list_bytes(grow - self.nlist.max_entries,
-                                                                     self.params.pair_weights, self.precision))
-            warnings.warn(f"neighbour list grown from {self.nlist.max_entries} to {int(need * 1.25)} "
-                          f"entries (particles crowded beyond the reserve); kernels recompile once")
-            self._make_workers(grow)
+            grow = max(nl.max_entries, int(need * 1.25) + 64)
+            grow_inner = max(nl.max_inner, int(inner * 1.25) + 64) if nl.max_inner else 0
+            memory.check_growth("neighbour list", memory.list_bytes(grow - nl.max_entries,
+                                                                     self.params.pair_weights, self.precision)
+                                + 4 * (grow_inner - nl.max_inner))
+            warnings.warn(f"neighbour list grown from {nl.max_entries} + {nl.max_inner} to {grow} + "
+                          f"{grow_inner} entries (particles crowded beyond the reserve); kernels recompile once")
+            self._make_workers(grow, grow_inner)
             self.nlist.build()
 
     # ---- time step -----------------------------------------------------------------------
