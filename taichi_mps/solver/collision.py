@@ -85,6 +85,10 @@ class DynamicCollision(backend.FieldOwner):
 
     @ti.kernel
     def compute(self):
+        self._compute()
+
+    @ti.func
+    def _compute(self):
         for i in range(self.capacity):
             du = ti.Vector.zero(float, self.dim)
             if self.state.kind[i] == FLUID:
@@ -95,12 +99,18 @@ class DynamicCollision(backend.FieldOwner):
 
     @ti.kernel
     def apply(self, dt: float):
+        self._apply(dt)
+
+    @ti.func
+    def _apply(self, dt):
         ti.loop_config(serialize=self.serial_cheap)
         for i in range(self.capacity):
             if self.state.kind[i] == FLUID:
                 self.state.v[i] += self.du[i]
                 self.state.x[i] += dt * self.du[i]
 
-    def collide(self, dt):
-        self.compute()
-        self.apply(dt)
+    @ti.kernel
+    def collide(self, dt: float):
+        """compute then apply, in one launch."""
+        self._compute()
+        self._apply(dt)

@@ -79,6 +79,10 @@ class Shifting(backend.FieldOwner):
     @ti.kernel
     def compute(self, dt: float):
         """dr_i and du_i of every fluid particle (nothing moves yet), in one neighbour pass."""
+        self._compute(dt)
+
+    @ti.func
+    def _compute(self, dt):
         d = ti.static(self.dim)
         for i in range(self.capacity):
             dr = ti.Vector.zero(float, d)
@@ -106,12 +110,18 @@ class Shifting(backend.FieldOwner):
 
     @ti.kernel
     def apply(self):
+        self._apply()
+
+    @ti.func
+    def _apply(self):
         ti.loop_config(serialize=self.serial_cheap)
         for i in range(self.capacity):
             if self.state.kind[i] == FLUID:
                 self.state.x[i] += self.dr[i]
                 self.state.v[i] += self.du[i]
 
-    def shift(self, dt):
-        self.compute(dt)
-        self.apply()
+    @ti.kernel
+    def shift(self, dt: float):
+        """compute then apply, in one launch."""
+        self._compute(dt)
+        self._apply()

@@ -330,9 +330,7 @@ class Simulation:
         if p.surface_pressure != "zero":
             w.ppe.set_dirichlet(self.state.p)
         mark("cg")
-        if p.clamp_negative:
-            w.kernels.clamp_negative()
-        w.kernels.correct(dt)
+        w.kernels.correct(dt)   # p = max(p, 0) first with clamp_negative
         term("pressure")
         if w.collision is not None:
             w.collision.collide(dt)

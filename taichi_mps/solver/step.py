@@ -6,10 +6,10 @@ Nakaza §2(2)).  The :class:`~taichi_mps.solver.simulation.Simulation` calls the
    and dummies only with ``numerics.collision_model = "dynamic"``)
 3. :meth:`StepKernels.number_density`   n*_i at r* (eq. (4)), every kind present
 4. PPE (:mod:`pressure`) and its solve (:mod:`linalg`)
-5. :meth:`StepKernels.clamp_negative`   p = max(p, 0)
-6. :meth:`StepKernels.correct`    eqs. (9), (10): u' = -dt/rho grad p, u = u* + u', r = r* + dt u'
-7. the dynamic particle collision (:mod:`.collision`), with ``collision_model = "dynamic"``
-8. particle shifting (:mod:`.shifting`), when ``numerics.shifting`` is on
+5. :meth:`StepKernels.correct`    p = max(p, 0) (``clamp_negative``), then eqs. (9), (10):
+   u' = -dt/rho grad p, u = u* + u', r = r* + dt u'
+6. the dynamic particle collision (:mod:`.collision`), with ``collision_model = "dynamic"``
+7. particle shifting (:mod:`.shifting`), when ``numerics.shifting`` is on
 
 Only FLUID particles move; walls and dummies are fixed (zero velocity, no-slip).  With a
 :class:`~.reaction.Reaction`, the kernels that couple the fluid to walls and dummies also book,
@@ -34,6 +34,7 @@ class StepKernels(backend.FieldOwner):
         self.state = state
         self.reaction = reaction
         self.serial_cheap = backend.serial_cheap_loops()
+        self.clamp = p.clamp_negative
         self.track = reaction is not None
         self.nb = nb
         self.dim = state.dim
@@ -113,7 +114,7 @@ class StepKernels(backend.FieldOwner):
                 acc.dv += du
         return body
 
-    @ti.kernel
+    @ti.func
     def _pair_collision(self):
         for i in range(self.capacity):
             dv = ti.Vector.zero(float, self.dim)
@@ -137,7 +138,7 @@ class StepKernels(backend.FieldOwner):
                 acc.J -= m * du
         return body
 
-    @ti.kernel
+    @ti.func
     def _collision_reaction(self):
         for j in range(self.capacity):
             if self.reaction.is_solid(j):
@@ -146,14 +147,15 @@ class StepKernels(backend.FieldOwner):
                                            ti.static(self._collision_reaction_body()), acc)
                 self.reaction.step[j] += acc.J
 
-    @ti.kernel
-    def _apply_collision(self, dt: float):
+    @ti.func
+    def _apply_collision(self, dt):
         ti.loop_config(serialize=self.serial_cheap)
         for i in range(self.capacity):
             if self.state.kind[i] == FLUID:
                 self.state.v[i] += self.acc[i]
                 self.state.x[i] += dt * self.acc[i]
 
+    @ti.kernel
     def collision(self, dt: float):
         """Koshizuka's collision model: pairs closer than alpha*l0 that approach exchange
         normal momentum with restitution e (velocities from the pre-collision state):
@@ -162,7 +164,7 @@ class StepKernels(backend.FieldOwner):
 
         with m_j/(m_i + m_j) = 1/2 for fluid neighbours and 1 for walls (fixed, infinite mass)."""
         self._pair_collision()
-        if self.track:
+        if ti.static(self.track):
             self._collision_reaction()
         self._apply_collision(dt)
 
@@ -176,8 +178,8 @@ class StepKernels(backend.FieldOwner):
                 nd = operators.number_density(self.nb, i, self.re_nd, M_ALL)
             self.state.n[i] = nd
 
-    @ti.kernel
-    def clamp_negative(self):
+    @ti.func
+    def _clamp_negative(self):
         ti.loop_config(serialize=self.serial_cheap)
         for i in range(self.capacity):
             self.state.p[i] = ti.max(self.state.p[i], 0.0)
@@ -186,7 +188,9 @@ class StepKernels(backend.FieldOwner):
     def correct(self, dt: float):
         """u' = -dt/rho grad p (standard eq. (1), corrected eq. (17), both with p-hat, the
         antisymmetric CMPS form, or minus the adjoint of the source's divergence); u = u* + u';
-        r = r* + dt u'."""
+        r = r* + dt u'.  With ``clamp_negative``, p = max(p, 0) first."""
+        if ti.static(self.clamp):
+            self._clamp_negative()
         self._pressure_acceleration()
         if ti.static(self.track):
             self._book_pressure(dt * self.reaction.volume)
