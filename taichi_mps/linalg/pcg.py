@@ -36,7 +36,10 @@ from .. import backend
 from .jacobi import Jacobi
 
 _CHUNK = 256
-MAX_RESTARTS = 3  # restarts from the true residual when the recursive one says converged
+# restarts from the true residual when the recursive one says converged; in f32 each gains a
+# little near the attainable accuracy (a 240-unknown tank: 1.008e-5 after 3 against 1e-5 asked,
+# met within 6), and a restart is rare and costs a few iterations
+MAX_RESTARTS = 6
 
 
 @dataclass
