@@ -20,7 +20,8 @@ def test_bench_tiny_case_writes_json(tmp_path, f64, capsys):
     table = capsys.readouterr().out
     assert "mpsbasic_2d" in table and "p-steps/s" in table
     data = json.loads(out.read_text())
-    assert {"cpu", "cores", "arch", "precision", "taichi"} <= set(data["machine"])
+    assert {"cpu", "cores", "threads", "arch", "precision", "taichi"} <= set(data["machine"])
+    assert data["machine"]["threads"] >= 1
     (case,) = data["cases"]
     for key in ("case", "l0", "particles", "steps", "ms_per_step", "particle_steps_per_s",
                 "cg_iterations_mean", "cg_iterations_max", "ms_per_cg_iteration", "phases_ms",

@@ -210,7 +210,8 @@ def machine() -> dict:
     except OSError:
         pass
     cur = backend.current()
-    return {"cpu": cpu, "cores": os.cpu_count(), "arch": cur["arch"], "device_arch": cur["device_arch"],
+    threads = ti.lang.impl.current_cfg().cpu_max_num_threads if cur["device_arch"] in ("x64", "arm64") else None
+    return {"cpu": cpu, "cores": os.cpu_count(), "threads": threads, "arch": cur["arch"], "device_arch": cur["device_arch"],
             "precision": cur["precision"], "taichi": cur["taichi_version"], "python": platform.python_version()}
 
 
@@ -248,6 +249,8 @@ def main(argv):
     p.add_argument("--json", metavar="FILE")
     p.add_argument("--preconditioner", choices=PRECONDITIONERS, default=None,
                    help="CG preconditioner (default: each case's, i.e. auto)")
+    p.add_argument("--threads", type=_count(1), default=None, metavar="N",
+                   help="CPU threads of the Taichi runtime (default: every core)")
     p.add_argument("--skin", type=float, default=None, metavar="L0",
                    help="Verlet skin of the neighbour list in l0 (default: each case's, 0.3; 0: rebuilt every step)")
     a = p.parse_args(argv)
@@ -256,7 +259,8 @@ def main(argv):
     if a.json:
         _check_writable(a.json)
     cases = select(a.case, a.method or ["default", "classical"])
-    backend.init(arch=a.arch, precision=a.precision)
+    threads = {"cpu_max_num_threads": a.threads} if a.threads else {}
+    backend.init(arch=a.arch, precision=a.precision, **threads)
     results = []
     if a.check is not None:
         print(f"{'case':15s} {'l0':>7s} {'method':>15s} {'status':>24s} {'steps':>6s} {'p-steps/s':>10s} "
@@ -274,6 +278,9 @@ def main(argv):
         head = (f"{'case':15s} {'l0':>7s} {'method':>15s} {'particles':>9s} {'F/W/D':>16s} {'ms/step':>8s} "
                 f"{'p-steps/s':>10s} {'CG it':>6s} {'max':>5s} {'ms/it':>6s} {'M':>8s} {'lists':>5s}  "
                 f"phases % (grid expl dens src cg pgrad)  B/particle  launch  access")
+        m = machine()
+        print(f"{m['cpu']}: {m['cores']} cores, {m['threads'] or 'n/a'} Taichi threads, {m['device_arch']}, "
+              f"{m['precision']}")
         print(head)
         for c in cases:
             r = run_case(c, a.steps, a.warmup, a.preconditioner, a.skin)
