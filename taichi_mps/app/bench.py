@@ -142,6 +142,7 @@ def run_case(case: Case, steps: int, warmup: int, preconditioner=None, skin=None
         its.append(info.solve.iterations)
     ti.sync()
     wall = time.perf_counter() - t0
+    builds = sim.list_builds - builds0
     # launches and host accesses per step, over a few more steps (the counting costs time)
     counted = min(steps, 10)
     with LaunchCounter() as lc:
@@ -156,7 +157,7 @@ def run_case(case: Case, steps: int, warmup: int, preconditioner=None, skin=None
     out = {
         "case": case.name, "l0": case.l0, "method": case.method, "particles": n, "particles_by_kind": counts,
         "preconditioner": sim.pcg.preconditioner, "skin": p.skin_ratio,
-        "list_builds_per_step": (sim.list_builds - builds0) / steps,
+        "list_builds_per_step": builds / steps,
         "steps": steps, "dt": p.dt, "ms_per_step": ms, "particle_steps_per_s": n * steps / wall,
         "cg_iterations_mean": float(np.mean(its)), "cg_iterations_max": int(np.max(its)),
         "ms_per_cg_iteration": cg_ms / max(np.mean(its), 1e-9),
