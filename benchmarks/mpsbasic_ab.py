@@ -12,6 +12,23 @@ so that its start-up and input reading do not count.  Beside it, in this process
 case ``mpsbasic_2d`` (the same geometry, shipped as ``scenes/mpsbasic_2d.toml``) with ``--method``,
 timed by ``bench.run_case``.  Rounds alternate the two codes.  Figures are particle-steps per second
 (the codes count particles differently: MPS-Basic has 627 at l0 = 0.025, the scene 584).
+
+Without network access for MPS-Basic's FetchContent, a build against system libraries (Debian:
+libeigen3-dev, libyaml-cpp-dev, libgomp; fast-cpp-csv-parser's csv.h and argparse's header
+copied into deps/) works with this CMakeLists.txt beside the clone in src/ (BENCHMARKS.md entry 18):
+
+    cmake_minimum_required(VERSION 3.12)
+    project(mpsbasic_local LANGUAGES CXX)
+    set(CMAKE_CXX_STANDARD 17)
+    file(GLOB_RECURSE SRCS src/src/*.cpp)
+    add_executable(mps ${SRCS})
+    find_package(OpenMP REQUIRED)
+    find_package(Eigen3 REQUIRED)
+    find_package(yaml-cpp REQUIRED)
+    target_link_libraries(mps PUBLIC OpenMP::OpenMP_CXX Eigen3::Eigen yaml-cpp)
+    target_include_directories(mps PRIVATE deps/csv deps/argparse src/src)
+
+    cmake -S . -B build -DCMAKE_BUILD_TYPE=Release && cmake --build build -j2
 """
 import argparse
 import os
