@@ -71,37 +71,29 @@ class NeighbourList(backend.FieldOwner):
         fb.place(self.moved)
         self._close_fields()
 
+    # the count and the fill test a pair for the inner section by the same expression
     def _count_body(self):
-        @ti.func
-        def body(i, j, rij, r, acc: ti.template()):
-            acc.n += 1
-        return body
-
-    def _count_both_body(self):
-        reach2 = self.inner_reach * self.inner_reach
+        reach2 = self.inner_reach * self.inner_reach if self.max_inner else 0.0
 
         @ti.func
         def body(i, j, rij, r, acc: ti.template()):
             acc.n += 1
-            if rij.dot(rij) < reach2:   # the grid's own test at the inner reach (the fill's)
+            if rij.dot(rij) < reach2:
                 acc.m += 1
         return body
 
     def _fill_body(self):
+        reach2 = self.inner_reach * self.inner_reach if self.max_inner else 0.0
+        base = self.max_entries
+
         @ti.func
         def body(i, j, rij, r, acc: ti.template()):
             if acc.k < self.max_entries:
                 self.nbr[acc.k] = j
             acc.k += 1
-        return body
-
-    def _fill_inner_body(self):
-        base = self.max_entries
-
-        @ti.func
-        def body(i, j, rij, r, acc: ti.template()):
-            self.nbr[base + acc.k] = j
-            acc.k += 1
+            if rij.dot(rij) < reach2:
+                self.nbr[base + acc.m] = j
+                acc.m += 1
         return body
 
     @ti.kernel
@@ -113,12 +105,8 @@ class NeighbourList(backend.FieldOwner):
             m = 0
             if self.state.kind[i] != REMOVED:
                 acc = ti.Struct(n=0, m=0)
-                if ti.static(self.max_inner):
-                    self.grid.for_each_neighbour(i, self.state.x[i], self.radius, M_ALL,
-                                                 ti.static(self._count_both_body()), acc)
-                else:
-                    self.grid.for_each_neighbour(i, self.state.x[i], self.radius, M_ALL,
-                                                 ti.static(self._count_body()), acc)
+                self.grid.for_each_neighbour(i, self.state.x[i], self.radius, M_ALL,
+                                             ti.static(self._count_body()), acc)
                 n = acc.n
                 m = acc.m
             self.count[i] = n
@@ -134,23 +122,23 @@ class NeighbourList(backend.FieldOwner):
             if ti.static(self.max_inner):
                 fits = fits and self.istart[self.capacity] <= self.max_inner
             if self.state.kind[i] != REMOVED and fits:
-                acc = ti.Struct(k=self.start[i])
+                # (the inner section in the same order, each pair within its reach)
+                m0 = 0
+                if ti.static(self.max_inner):
+                    m0 = self.istart[i]
+                acc = ti.Struct(k=self.start[i], m=m0)
                 self.grid.for_each_neighbour(i, self.state.x[i], self.radius, M_SOLVE,
                                              ti.static(self._fill_body()), acc)
                 self.n_solve[i] = acc.k - self.start[i]
                 self.grid.for_each_neighbour(i, self.state.x[i], self.radius, M_DUMMY,
                                              ti.static(self._fill_body()), acc)
-                if ti.static(self.max_inner):
-                    acc2 = ti.Struct(k=self.istart[i])
-                    self.grid.for_each_neighbour(i, self.state.x[i], self.inner_reach, M_ALL,
-                                                 ti.static(self._fill_inner_body()), acc2)
         if ti.static(self.max_inner):
             self.inner_need[None] = self.istart[self.capacity]
         return self.start[self.capacity]
 
     def build(self) -> int:
         """Rebuild from the grid; returns the entries needed (> max_entries: not filled), and
-        leaves the inner section's in ``inner_need`` (> max_inner: neither is filled)."""
+        leaves the inner section's in ``inner_needed`` (> max_inner: neither is filled)."""
         need = int(self._build())
         self.inner_needed = int(self.inner_need[None]) if self.max_inner else 0
         return need
