@@ -9,7 +9,8 @@ pnd source (gamma 0.2) assembled as a sparse matrix and solved by Jacobi-precond
 (``scipy.sparse.linalg.cg``) to the tolerance taichi_mps's solve uses, and the standard pressure
 gradient with the minimum-pressure p-hat.  No collision, no shifting: less work per step than
 either taichi_mps method.  Beside it, alternating, ``bench.run_case`` of the scene with
-``--method`` (default: the package default).  Prints ms/step and particle-steps/s of both.
+``--method`` (default: the package default).  Prints ms/step of both.  Needs scipy, which the
+package itself does not use (``pip install scipy``).
 """
 import argparse
 import os
