@@ -104,9 +104,8 @@ def field_bytes(n: int, dim: int, params, precision: str, cells: int, preconditi
         fields += n * (2 * dim + dim * dim) * r
     fields += list_bytes(list_entries(n, dim, params.l0, params.re_max + params.skin), params.pair_weights,
                          precision)
-    small = max(params.re_nd, params.re_grad)
-    if small < params.re_max - 1e-12 * params.l0:   # the list's inner section (Simulation)
-        fields += 4 * list_entries(n, dim, params.l0, small + params.skin) + 8 * n
+    if params.re_inner:   # the list's inner section (Simulation)
+        fields += 4 * list_entries(n, dim, params.l0, params.re_inner + params.skin) + 8 * n
     fields += GRID_BYTES_PER_CELL * cells
     if preconditioner == "twolevel":
         fields += band_bytes(initial_band(n), n, cells, precision)

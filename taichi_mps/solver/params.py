@@ -107,6 +107,13 @@ class _Resolved:
         return max(self.re_nd, self.re_grad, self.re_lap)
 
     @property
+    def re_inner(self) -> float:
+        """The radius the neighbour list's inner section serves: max(re_nd, re_grad) where it
+        is below re_max (2.1 against 3.1 l0 by default), else 0 (no inner section)."""
+        small = max(self.re_nd, self.re_grad)
+        return small if small < self.re_max - 1e-12 * self.l0 else 0.0
+
+    @property
     def skin(self) -> float:
         return self.skin_ratio * self.l0
 

@@ -110,8 +110,7 @@ class Simulation:
         self.radius = params.re_max + self.skin
         # the list's inner section serves the operators of the smaller radii (number density,
         # gradient: 2.1 l0 against the Laplacian's 3.1 by default); none where they are equal
-        small = max(params.re_nd, params.re_grad)
-        self.inner_radius = small if small < params.re_max - 1e-12 * params.l0 else 0.0
+        self.inner_radius = params.re_inner
         self.list_builds = 0
         self._list_valid = False
         self.grid = NeighbourGrid(self.state, domain_lo, domain_hi, self.radius)
