@@ -154,8 +154,9 @@ class Outputs:
                "cg_iterations": info.solve.iterations if info else 0,
                "cg_residual": info.solve.residual if info else 0.0,
                "n_fluid": int((snap["kind"] == FLUID).sum()), "n_removed": sim.removed}
-        diag = self.budget.measure(snap)
+        diag = self.budget.measure(snap, sim.work_done())
         row.update({"E_kinetic": diag["kinetic"], "E_potential": diag["potential"], "E_removed": diag["removed"],
+                    "W_solids": diag["work"],
                     "E_change": diag["change"],
                     "energy_growth": diag["growth"], "speed_ratio": diag["speed_ratio"],
                     "close_fraction": diag["close_fraction"], "surface_fraction": diag["surface_fraction"],

@@ -9,7 +9,7 @@ from .atomic import write_text
 BASE_COLUMNS = ("t", "step", "dt", "cg_iterations", "cg_residual", "n_fluid", "n_removed")
 # written for every run after the base columns (taichi_mps.scene.energy): the energy budget
 # and particle-quality figures
-DIAGNOSTIC_COLUMNS = ("E_kinetic", "E_potential", "E_removed", "E_change", "energy_growth", "speed_ratio",
+DIAGNOSTIC_COLUMNS = ("E_kinetic", "E_potential", "E_removed", "W_solids", "E_change", "energy_growth", "speed_ratio",
                       "close_fraction", "surface_fraction", "spray_fraction")
 RESERVED = BASE_COLUMNS + DIAGNOSTIC_COLUMNS
 

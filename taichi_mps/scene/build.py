@@ -18,6 +18,7 @@ import numpy as np
 from . import geometry as builder
 from ..errors import SceneError, SettingError
 from .energy import obstacles
+from .motions import build_motions
 from .schema import Scene
 from ..solver.params import SolverParams
 from ..state import DUMMY, FLUID, WALL
@@ -38,6 +39,12 @@ class BuiltScene:
     obstacles: list        # (lo, hi, inside(points)) of every box and mesh solid, in order
     # per mesh solid (wall index): (the lattice's volume of it: inside sites x l0^d, the mesh's)
     volumes: dict = None
+    # the solids in prescribed motion: (wall index, particle ids, solver Motion) per [[motion]]
+    motions: list = None
+
+    def moving(self):
+        """(particle ids, Motion) of each moving solid, as the simulation takes them."""
+        return [(ids, m) for _, ids, m in (self.motions or [])]
 
     @property
     def n(self) -> int:
@@ -56,7 +63,8 @@ def build(scene: Scene, warn: Optional[Callable[[str], None]] = None,
     regions = solid_regions(scene)
     x, kind, v, owner, shapes = _particles(scene, origin, warn, regions)
     volumes = {i: (s.lattice_volume, abs(s.signed_measure())) for i, s in shapes.items()}
-    return BuiltScene(scene, params, x, kind, v, owner, origin, regions, obstacles(scene, shapes), volumes)
+    motions = build_motions(scene, x, owner)
+    return BuiltScene(scene, params, x, kind, v, owner, origin, regions, obstacles(scene, shapes), volumes, motions)
 
 
 def solver_params(scene: Scene) -> SolverParams:
@@ -118,7 +126,7 @@ def check_geometry(scene: Scene):
 
 
 def _inside_solid(pos, regions):
-    for olo, ohi, hlo, hhi in regions:
+    for olo, ohi, hlo, hhi, _ in regions:
         if np.all(pos > olo) and np.all(pos < ohi) and not (
                 hlo is not None and np.all(pos > hlo) and np.all(pos < hhi)):
             return True
@@ -371,22 +379,26 @@ def _check_fluid_overlap(path, fluids, l0):
 
 
 def solid_regions(scene: Scene):
-    """Leak-detection regions (outer_lo, outer_hi, hollow_lo, hollow_hi) of every wall item.
+    """Leak-detection regions (outer_lo, outer_hi, hollow_lo, hollow_hi, frame) of every wall
+    item, as built; ``frame``: the index of the [[motion]] that moves it (its region moves with
+    it, :class:`~taichi_mps.solver.health.HealthCheck`), -1 for a fixed wall.
 
     A fluid particle counts as having crossed a wall only once it is more than one l0 inside
     the solid, past the first wall layer: an impact presses healthy fluid a fraction of l0
     beyond the wall's face (measured: up to 1 mm at l0 = 5 cm on the SPHERIC obstacle)."""
     l0 = scene.particles.l0
     dummy = builder.default_dummy_layers(scene.numerics.re_nd)
+    frame = {m.solid: k for k, m in enumerate(scene.motion)}
     out = []
     for w in scene.wall:
         if w.type == "mesh":
             continue  # no box to test against: leaks through a mesh wall are not detected
         olo, ohi, hlo, hhi = _solid_region(w, l0, dummy)
+        f = frame.get(w.name, -1) if w.name else -1
         if hlo is None:  # solid box: shrink it
-            out.append((olo + l0, ohi - l0, None, None))
+            out.append((olo + l0, ohi - l0, None, None, f))
         else:            # tank: grow the hollow
-            out.append((olo, ohi, hlo - l0, hhi + l0))
+            out.append((olo, ohi, hlo - l0, hhi + l0, f))
     return out
 
 

@@ -8,12 +8,13 @@ A particle removed from the run (it left the domain or crossed a wall) keeps the
 had when it was removed: its position and velocity are frozen in the state from then on, and
 their sum over the removed particles is ``E_removed``.  The budget is
 
-    E_change = E(t) + E_removed(t) - E(0),
+    E_change = E(t) + E_removed(t) - E(0) - W_solids(t),
 
 which no removal changes, and which (a difference of potential energies over the same
-particles) does not depend on where the scene's origin is.  A gravity-driven flow with fixed
-walls can only lose mechanical energy: E_change <= 0 (the numerical scheme may not create
-any).  ``growth`` is E_change as a fraction of the energy ``scale``: the
+particles) does not depend on where the scene's origin is; ``W_solids`` is the work solids in
+prescribed motion did on the fluid (:mod:`taichi_mps.solver.moving`; 0 with fixed walls).  A
+gravity-driven flow can only lose mechanical energy, or what moving walls gave it:
+E_change <= 0 (the numerical scheme may not create any).  ``growth`` is E_change as a fraction of the energy ``scale``: the
 potential energy the fluid releases when it settles flat in its container,
 
     E_released = M g (z_c0 - z_floor - h/2),   h = N l0^d / A,
@@ -127,13 +128,15 @@ class EnergyBudget:
             return float("inf")
         return float(z[:n].mean())
 
-    def measure(self, snap) -> dict:
+    def measure(self, snap, work: float = 0.0) -> dict:
+        """The budget and the quality figures of a snapshot; ``work``: W, what solids in
+        prescribed motion have done on the fluid since the start (it leaves the budget)."""
         fluid = snap["kind"] == FLUID
         x, v = snap["x"][fluid], snap["v"][fluid]
         ek, ep = self._kinetic(v), self._potential(x)
         gone = snap["kind"][: self.n_start] == REMOVED
         removed = self._kinetic(snap["v"][: self.n_start][gone]) + self._potential(snap["x"][: self.n_start][gone])
-        change = ek + ep + removed - self.e0
+        change = ek + ep + removed - self.e0 - work
         growth = change / self.scale if self.scale == self.scale else float("nan")
         vmax = float(np.sqrt((v * v).sum(1)).max()) if len(v) else 0.0
         n = snap["n"][fluid]
@@ -141,7 +144,8 @@ class EnergyBudget:
         # before the first step the number density has not been computed (all zero)
         known = bool(len(n)) and float(n.max()) > 0.0
         return {
-            "kinetic": ek, "potential": ep, "removed": removed, "total": ek + ep, "change": change,
+            "kinetic": ek, "potential": ep, "removed": removed, "work": float(work), "total": ek + ep,
+            "change": change,
             "growth": growth,
             "speed_ratio": vmax / self.speed_scale if self.speed_scale == self.speed_scale else float("nan"),
             "surface_fraction": float((n < self.beta * self.n0).sum()) / count if known else float("nan"),

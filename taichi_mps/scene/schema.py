@@ -129,6 +129,37 @@ class Wall:
                                                    "default the origin")
 
 
+MOTION_TYPES = ("sine", "table")
+
+
+@dataclass
+class Motion:
+    solid: str = spec(kind=str, doc="the [[wall]] (by its name) that moves; it moves rigidly, its particles "
+                                    "carrying its velocity")
+    type: str = spec(kind=str, choices=MOTION_TYPES,
+                     doc="sine: d = r(t) a sin(2 pi t / T + phase), the angle likewise; table: a CSV of "
+                         "t, displacement (one column per axis) and optionally an angle, interpolated by "
+                         "monotone cubic Hermite (Fritsch & Carlson 1980)")
+    amplitude: Optional[List[float]] = spec(None, kind="vector", optional=True, units="m",
+                                            doc="sine: displacement amplitude per axis; default none")
+    rotation_amplitude: float = spec(0.0, kind=float, lo=-90.0, hi=90.0, units="deg",
+                                     doc="sine: angle amplitude about pivot (and axis in 3D)")
+    period: Optional[float] = spec(None, kind=float, lo=0.0, lo_open=True, optional=True, units="s",
+                                   doc="sine: the period T")
+    phase: float = spec(0.0, kind=float, units="deg", doc="sine: phase at t = 0")
+    ramp: float = spec(0.0, kind=float, lo=0.0, units="s",
+                       doc="sine: the amplitude grows from 0 over this time, r(t) = (1 - cos(pi t / ramp)) / 2; "
+                           "0: none (the solid starts at its t = 0 pose with its velocity then)")
+    file: Optional[str] = spec(None, kind=str, optional=True,
+                               doc="table: CSV rows t, dx, dy(, dz)(, angle in deg), t increasing from <= 0 "
+                                   "past run.end_time; relative to the scene file")
+    pivot: Optional[List[float]] = spec(None, kind="vector", optional=True, units="m",
+                                        doc="the point rotations are about, where the solid was built; "
+                                            "default the centre of the solid's particles' bounding box")
+    axis: Optional[List[float]] = spec(None, kind="vector3", optional=True,
+                                       doc="3D: the rotation axis (needed with a rotation)")
+
+
 @dataclass
 class Domain:
     lo: List[float] = spec(kind="vector", units="m", doc="particles leaving lo..hi are removed")
@@ -200,6 +231,7 @@ class Scene:
     description: str = spec("", kind=str, doc="free text")
     physics: Physics = spec(None, kind=Physics, optional=True, doc="material and gravity")
     wall: List[Wall] = spec([], kind=(list, Wall), doc="tanks and obstacles")
+    motion: List[Motion] = spec([], kind=(list, Motion), doc="prescribed rigid motion of named walls")
     numerics: Numerics = spec(None, kind=Numerics, optional=True, doc="the method and its solver")
     run: Run = spec(None, kind=Run, optional=True, doc="duration and output intervals")
     probe: List[Probe] = spec([], kind=(list, Probe), doc="measurements written to probes.csv")
@@ -216,7 +248,7 @@ class Scene:
 
 # the sections, in the order scenes/README.md documents them (key prefix, section)
 SECTIONS = (("", Scene), ("particles.", Particles), ("domain.", Domain), ("[[fluid]] ", Fluid), ("[[wall]] ", Wall),
-            ("physics.", Physics), ("numerics.", Numerics), ("run.", Run), ("[[probe]] ", Probe),
+            ("[[motion]] ", Motion), ("physics.", Physics), ("numerics.", Numerics), ("run.", Run), ("[[probe]] ", Probe),
             ("render.", Render), ("render.camera.", Camera), ("health.", Health))
 
 
@@ -350,6 +382,31 @@ def _check_semantics(s: Scene, c: _Checker):
             solids.add(w.name)
         elif w.moment_about is not None:
             c.fail(f"wall[{i}].moment_about", "only a named wall reports a moment: give it a name")
+    moved = set()
+    for i, m in enumerate(s.motion):
+        key = f"motion[{i}]"
+        if m.solid not in solids:
+            c.bad(key + ".solid", m.solid, "the name of a [[wall]] (" + (", ".join(sorted(solids)) or "none is named")
+                  + ")")
+        if m.solid in moved:
+            c.bad(key + ".solid", m.solid, "a solid no other [[motion]] moves")
+        moved.add(m.solid)
+        vec(m.amplitude, key + ".amplitude")
+        vec(m.pivot, key + ".pivot")
+        given = {f.name for f in dataclasses.fields(m) if getattr(m, f.name) != f.default}
+        own = {"sine": {"amplitude", "rotation_amplitude", "period", "phase", "ramp"}, "table": {"file"}}
+        for k in sorted(given & (own["sine"] | own["table"]) - own[m.type]):
+            c.fail(f"{key}.{k}", f'not used by type = "{m.type}"')
+        if m.type == "sine" and m.period is None:
+            c.fail(key + ".period", 'required for type = "sine"')
+        if m.type == "table" and m.file is None:
+            c.fail(key + ".file", 'required for type = "table"')
+        if d == 2 and m.axis is not None:
+            c.fail(key + ".axis", "only in 3D (2D rotations are in the plane)")
+        if m.axis is not None and not any(abs(a) > 0 for a in m.axis):
+            c.bad(key + ".axis", m.axis, "a non-zero vector")
+        if d == 3 and m.axis is None and m.type == "sine" and m.rotation_amplitude != 0.0:
+            c.fail(key + ".axis", "required in 3D with a rotation_amplitude")
     names = set()
     for i, p in enumerate(s.probe):
         key = f"probe[{i}]"

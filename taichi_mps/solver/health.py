@@ -8,7 +8,8 @@ removed and counted); and the change of the fluid's mechanical energy since the 
     E(t) - E(0) = sum_i m (1/2 |u_i|^2 - g . (x_i - x_i(0))) - E_k(0),
 
 over the particles the run started with, fluid or removed (a removed particle's x and u are
-frozen: it keeps its energy), so that the energy check of :class:`HealthPolicy` sees every
+frozen: it keeps its energy), less the work W that solids in prescribed motion did on the fluid
+(:mod:`.moving`: a flow can only lose what it was given), so that the energy check of :class:`HealthPolicy` sees every
 step, not only the output rows.  Summing the change of each particle's potential energy, not
 the energies themselves, keeps the sum accurate in f32 (the potential energy is 10-100 times
 the changes the check looks for).  The :class:`~taichi_mps.solver.simulation.Simulation` keeps the
@@ -43,23 +44,31 @@ class HealthReport:
 
 @ti.data_oriented
 class HealthCheck(backend.FieldOwner):
-    """``solids``: list of (outer_lo, outer_hi, hollow_lo, hollow_hi) wall regions (hollow
-    None for a solid box) -- a fluid particle in outer minus hollow has crossed a wall.
-    ``before``: the undo buffer, holding the positions at the start of the step."""
+    """``solids``: list of (outer_lo, outer_hi, hollow_lo, hollow_hi[, frame]) wall regions
+    (hollow None for a solid box) -- a fluid particle in outer minus hollow has crossed a wall;
+    ``frame``: the index of the moving solid in ``frames`` (:class:`~.moving.MovingSolids`) whose
+    region it is, tested in that solid's frame (absent or -1: fixed).  ``before``: the undo
+    buffer, holding the positions at the start of the step.  With ``frames`` the energy change
+    reported is E - E(0) - W, W the work the moving solids did on the fluid."""
 
-    def __init__(self, state, before, l0, solids=()):
+    def __init__(self, state, before, l0, solids=(), frames=None):
         self.state = state
         self.before = before
+        self.frames = frames
         self.capacity = state.capacity
         self.serial_cheap = backend.serial_cheap_loops()
         self.dim = state.dim
         self.l0 = float(l0)
         self.solids = []
         big = 1e30
-        for olo, ohi, hlo, hhi in solids:
+        for region in solids:
+            olo, ohi, hlo, hhi = region[:4]
+            frame = int(region[4]) if len(region) > 4 and region[4] is not None else -1
+            if frame >= 0 and frames is None:
+                raise ValueError("a moving solid's region needs the moving solids (frames)")
             hlo = np.full(self.dim, big) if hlo is None else np.maximum(np.asarray(hlo, float), -big)
             hhi = np.full(self.dim, -big) if hhi is None else np.minimum(np.asarray(hhi, float), big)
-            self.solids.append(tuple(tuple(float(c) for c in v) for v in (olo, ohi, hlo, hhi)))
+            self.solids.append(tuple(tuple(float(c) for c in v) for v in (olo, ohi, hlo, hhi)) + (frame,))
         fb = self._open_fields()
         self.nonfinite = ti.field(ti.i32)
         self.first_bad = ti.field(ti.i32)
@@ -94,10 +103,13 @@ class HealthCheck(backend.FieldOwner):
         for b in ti.static(self.solids):
             inside_outer = True
             inside_hollow = True
+            xl = xi
+            if ti.static(b[4] >= 0):
+                xl = self.frames.to_frame(b[4], xi)
             for k in ti.static(range(self.dim)):
-                if not (xi[k] > b[0][k] and xi[k] < b[1][k]):
+                if not (xl[k] > b[0][k] and xl[k] < b[1][k]):
                     inside_outer = False
-                if not (xi[k] > b[2][k] and xi[k] < b[3][k]):
+                if not (xl[k] > b[2][k] and xl[k] < b[3][k]):
                     inside_hollow = False
             if inside_outer and not inside_hollow:
                 hit = True
@@ -157,7 +169,10 @@ class HealthCheck(backend.FieldOwner):
         if not self.n_start:
             return float("nan")
         self._energy_now()
-        return float(self.energy[None]) - self.ek0
+        return float(self.energy[None]) - self.ek0 - self._work()
+
+    def _work(self) -> float:
+        return self.frames.work_done() if self.frames is not None else 0.0
 
     def check(self, dt: float) -> HealthReport:
         self._check()
@@ -166,7 +181,7 @@ class HealthCheck(backend.FieldOwner):
             nonfinite=bad, first_bad=int(self.first_bad[None]) if bad else -1,
             courant=float(self.vmax[None]) * dt / self.l0, max_move=float(self.move[None]) / self.l0,
             fastest=int(self.fastest[None]), leaked=int(self.leaked[None]), vmax=float(self.vmax[None]),
-            energy_change=float(self.energy[None]) - self.ek0 if self.n_start else float("nan"))
+            energy_change=float(self.energy[None]) - self.ek0 - self._work() if self.n_start else float("nan"))
 
 
 @dataclass

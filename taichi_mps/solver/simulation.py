@@ -29,6 +29,7 @@ from . import memory
 from .collision import DynamicCollision
 from .reaction import Reaction
 from .health import HealthCheck, HealthReport
+from .moving import MovingSolids
 from .params import SolverParams
 from .pressure import PressureSystem
 from .shifting import Shifting
@@ -90,10 +91,13 @@ class Simulation:
     """
 
     def __init__(self, x, kind, params: SolverParams, domain_lo, domain_hi, v=None, capacity=None,
-                 solids=(), loads=False):
-        """``solids``: wall regions (outer_lo, outer_hi, hollow_lo, hollow_hi) inside which a
-        fluid particle has leaked through a wall; it is then removed and counted.  ``loads``:
-        book what the fluid exchanges with every wall and dummy particle (:meth:`take_impulse`)."""
+                 solids=(), loads=False, moving=()):
+        """``solids``: wall regions (outer_lo, outer_hi, hollow_lo, hollow_hi[, moving solid])
+        inside which a fluid particle has leaked through a wall; it is then removed and counted
+        (a region of a moving solid, by its index in ``moving``, is tested in the solid's frame).
+        ``loads``: book what the fluid exchanges with every wall and dummy particle
+        (:meth:`take_impulse`).  ``moving``: (particle ids, :class:`~.motion.Motion`) of each
+        solid in prescribed motion (:mod:`.moving`; needs ``loads``)."""
         backend.current()  # init() must have run
         x = np.asarray(x, np.float64)
         if x.ndim != 2 or x.shape[1] != params.dim:
@@ -132,7 +136,13 @@ class Simulation:
         self.cg_iterations_total = 0
         self.unconverged = 0
         self.undo_buffer = StateBuffer(self.state)
-        self.health = HealthCheck(self.state, self.undo_buffer, params.l0, solids)
+        self.moving = None
+        if moving:
+            if self.reaction is None:
+                raise ValueError("moving solids need loads=True (their work is booked from the reaction)")
+            self.moving = MovingSolids(self.state, moving, self.undo_buffer, self.reaction)
+            self.moving.place(0.0)
+        self.health = HealthCheck(self.state, self.undo_buffer, params.l0, solids, frames=self.moving)
         m = params.rho * params.l0 ** self.dim
         fluid = kinds == FLUID
         v0 = np.zeros_like(x) if v is None else np.asarray(v, np.float64)
@@ -309,6 +319,8 @@ class Simulation:
         removed = self.refresh_neighbours()
         mark("grid")
         self.workers.kernels.explicit(dt)
+        if self.moving is not None:
+            self.moving.place(self.time + dt)   # the walls where the step ends (motion.py)
         term("gravity_viscosity")
         if p.collision:
             self.workers.kernels.collision(dt)
@@ -337,6 +349,8 @@ class Simulation:
         if w.shifting is not None:
             w.shifting.shift(dt)
             term("shifting")
+        if self.moving is not None:
+            self.moving.book_work(dt)
         mark("pressure_gradient")
         health = self.health.check(dt)
         removed += health.leaked
@@ -358,6 +372,8 @@ class Simulation:
         self.undo_buffer.restore()
         if self.reaction is not None:
             self.reaction.discard()
+        if self.moving is not None:
+            self.moving.undo_work()
         self.invalidate_neighbours()
         (self.time, self.steps, self.removed, self.cg_iterations_total, self.unconverged,
          self.last) = self._saved
@@ -391,6 +407,8 @@ class Simulation:
             self.reaction.commit()
             out.update(impulse=self.reaction.impulse.to_numpy(), impulse_since=self.impulse_since,
                        impulse_total=",".join(repr(float(c)) for c in self.impulse_total))
+        if self.moving is not None:
+            out.update(work=repr(self.moving.work_done()))
         return out
 
     def load_state_dict(self, d: dict):
@@ -420,6 +438,8 @@ class Simulation:
             total = str(d.get("impulse_total", "") or "")
             self.impulse_total = (np.array([float(c) for c in total.split(",")]) if total and imp is not None
                                   else np.zeros(self.dim))
+        if self.moving is not None:
+            self.moving.set_work(float(d.get("work", 0.0)))
         self.last = None
         self._saved = None
         self.invalidate_neighbours()
@@ -451,13 +471,17 @@ class Simulation:
         self.reaction.discard()
         return out
 
+    def work_done(self) -> float:
+        """W: the work the moving solids have done on the fluid since the start (0: none moves)."""
+        return self.moving.work_done() if self.moving is not None else 0.0
+
     def _need_reaction(self):
         if self.reaction is None:
             raise RuntimeError("this simulation books no loads (made without loads=True)")
 
     def release(self):
         """Free every field now (also done when the object is garbage-collected)."""
-        for obj in (self.pcg, self.coarse, self.workers, self.health, self.undo_buffer, self.reaction, self.grid,
-                    self.state):
+        for obj in (self.pcg, self.coarse, self.workers, self.health, self.moving, self.undo_buffer, self.reaction,
+                    self.grid, self.state):
             if obj is not None:
                 obj.release()

@@ -1,0 +1,254 @@
+"""Prescribed rigid motion of solids: the kinematics against their own derivatives, the device
+placement against numpy, Galilean invariance of the whole step, the work booked, the leak
+check in the moving frame, resume, and the scene's refusals."""
+import os
+
+import numpy as np
+import pytest
+
+from helpers import tank_2d, tank_3d
+from taichi_mps.errors import SceneError
+from taichi_mps.scene.build import build
+from taichi_mps.scene.schema import load_scene
+from taichi_mps.solver.motion import SineMotion, TableMotion
+from taichi_mps.solver.simulation import Simulation
+from taichi_mps.state import DUMMY, FLUID, REMOVED, WALL
+
+
+def _sine(dim):
+    pivot = [0.15, 0.1] if dim == 2 else [0.15, 0.15, 0.1]
+    amp = [0.01, -0.004] if dim == 2 else [0.01, -0.004, 0.003]
+    return SineMotion(dim, amp, 5.0, pivot, [1.0, 2.0, 0.5], 0.8, 30.0, 0.5)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_sine_velocities_are_the_derivatives_of_the_positions(dim):
+    m = _sine(dim)
+    pts = np.random.default_rng(1).uniform(-0.2, 0.5, (20, dim))
+    h = 1e-6
+    for t in (0.0, 0.1, 0.37, 0.5, 0.93, 2.2):   # inside the ramp, at its end, after it
+        x, u = m.place(pts, t)
+        xp, _ = m.place(pts, t + h)
+        xm, _ = m.place(pts, max(t - h, 0.0))
+        fd = (xp - xm) / (t + h - max(t - h, 0.0))
+        assert np.abs(u - fd).max() <= 1e-6 * max(1.0, np.abs(u).max())
+    # the ramp starts from rest at the built pose
+    x0, u0 = m.place(pts, 0.0)
+    assert np.abs(x0 - pts).max() <= 1e-15 and np.abs(u0).max() == 0.0
+    # rigid: distances between points are kept
+    x, _ = m.place(pts, 1.3)
+    d0 = np.linalg.norm(pts[:, None] - pts[None], axis=2)
+    assert np.abs(np.linalg.norm(x[:, None] - x[None], axis=2) - d0).max() <= 1e-13
+
+
+def test_table_passes_through_its_samples_with_continuous_velocity():
+    t = np.array([0.0, 0.2, 0.5, 0.6, 1.0, 1.4])
+    disp = np.column_stack([np.sin(3 * t), 0.1 * t ** 2])
+    angle = 10 * np.cos(2 * t)
+    m = TableMotion(2, t, disp, angle, [0.0, 0.0], None)
+    for k, tk in enumerate(t):
+        val, _ = m.sample(tk)
+        assert np.allclose(val, [disp[k, 0], disp[k, 1], np.radians(angle[k])], atol=1e-14)
+    for tk in t[1:-1]:   # the rate's left and right limits meet at every inner sample
+        left, right = m.sample(tk - 1e-9)[1], m.sample(tk + 1e-9)[1]
+        assert np.abs(left - right).max() <= 1e-6
+    # the rate is the derivative of the value
+    for tq in (0.05, 0.33, 0.55, 0.8, 1.2):
+        fd = (m.sample(tq + 1e-7)[0] - m.sample(tq - 1e-7)[0]) / 2e-7
+        assert np.abs(m.sample(tq)[1] - fd).max() <= 1e-6
+    # a linear table is a uniform motion, exactly
+    lin = TableMotion(2, t, np.column_stack([0.3 * t, -0.1 * t]), np.zeros_like(t), [0.0, 0.0], None)
+    for tq in (0.0, 0.1, 0.55, 1.4):
+        val, rate = lin.sample(tq)
+        assert np.allclose(val[:2], [0.3 * tq, -0.1 * tq], atol=1e-15)
+        assert np.allclose(rate[:2], [0.3, -0.1], atol=1e-13)
+
+
+def _solid_ids(kind):
+    return np.flatnonzero((kind == WALL) | (kind == DUMMY))
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_moving_walls_are_placed_and_carry_the_motion_velocity(dim, precision):
+    x, kind, p, lo, hi = (tank_2d if dim == 2 else tank_3d)(**({"l0": 0.025} if dim == 2 else {"l0": 0.05}))
+    lo = [c - 0.1 for c in lo]
+    hi = [c + 0.1 for c in hi]
+    ids = _solid_ids(kind)
+    m = _sine(dim)
+    sim = Simulation(x, kind, p, lo, hi, loads=True, moving=[(ids, m)])
+    for _ in range(5):
+        sim.step(dt=1e-3)
+    got = sim.to_numpy()
+    want_x, want_u = m.place(x[ids], sim.time)
+    tol = 1e-12 if precision == "f64" else 2e-6
+    assert np.abs(got["x"][ids] - want_x).max() <= tol
+    assert np.abs(got["v"][ids] - want_u).max() <= tol * 10
+    assert np.abs(want_u).max() > 1e-4   # it moves
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_uniform_translation_changes_nothing(dim, f64):
+    """Galilean invariance: a tank and its water moving together at a constant velocity give
+    the fixed tank's flow, shifted by V t: every term reads relative velocities but shifting,
+    whose strength is Lind's A l0 |u| dt (the world-frame speed), so it is off here."""
+    l0 = 0.025 if dim == 2 else 0.05
+    x, kind, p, lo, hi = (tank_2d if dim == 2 else tank_3d)(l0=l0, shifting=False)
+    V = np.array([0.4, 0.0] if dim == 2 else [0.3, -0.2, 0.0])
+    steps, dt = 40, 1e-3
+    t_end = steps * dt
+    lo_m = [c - 0.05 for c in lo]
+    hi_m = [c + 0.05 for c in hi]
+    fixed = Simulation(x, kind, p, lo_m, hi_m, loads=True)
+    table = TableMotion(dim, [0.0, 1.0], np.array([np.zeros(dim), V]), [0.0, 0.0], np.zeros(dim), [0, 0, 1])
+    v0 = np.where((kind == FLUID)[:, None], V, 0.0)
+    moving = Simulation(x, kind, p, lo_m, hi_m, v=v0, loads=True, moving=[(_solid_ids(kind), table)])
+    for _ in range(steps):
+        fixed.step(dt=dt)
+        moving.step(dt=dt)
+    a, b = fixed.to_numpy(), moving.to_numpy()
+    fl = kind == FLUID
+    assert np.abs(b["x"][fl] - V * t_end - a["x"][fl]).max() <= 1e-9 * l0
+    assert np.abs(b["v"][fl] - V - a["v"][fl]).max() <= 1e-9
+    assert np.abs(b["p"] - a["p"]).max() <= 1e-6 * np.abs(a["p"]).max()
+    assert np.abs(a["v"][fl]).max() > 1e-4   # the still water does move a little (it settles)
+
+
+def test_work_is_the_load_times_the_displacement(f64):
+    """W booked on the device = -sum over steps of the solid's impulse . its displacement
+    (d(t + dt) - d(t) of the pure translation), from the loads taken each step."""
+    x, kind, p, lo, hi = tank_2d(l0=0.025)
+    ids = _solid_ids(kind)
+    m = SineMotion(2, [0.01, 0.0], 0.0, [0.15, 0.1], None, 0.5, 0.0, 0.0)
+    sim = Simulation(x, kind, p, [c - 0.1 for c in lo], [c + 0.1 for c in hi], loads=True, moving=[(ids, m)])
+    w = 0.0
+    for _ in range(60):
+        t0 = sim.time
+        sim.step(dt=1e-3)
+        imp, _ = sim.take_impulse()
+        w -= imp[ids].sum(0) @ (m.pose(sim.time).d - m.pose(t0).d) / 1e-3
+    assert abs(w) > 1e-4
+    assert sim.work_done() == pytest.approx(w, rel=1e-9)
+
+
+def test_leak_region_moves_with_its_solid(f64):
+    """A fluid particle inside the moved tank's floor is a leak; one where the floor was is not."""
+    l0 = 0.025
+    x, kind, p, lo, hi = tank_2d(l0=l0)
+    n = len(x)
+    shift = -4 * l0   # the tank placed 4 l0 lower from the start (a constant table)
+    x = np.concatenate([x, [[0.15, -1.5 * l0 + shift], [0.15, -1.5 * l0]]])
+    kind = np.concatenate([kind, [FLUID, FLUID]])
+    still = TableMotion(2, [0.0, 1.0], np.array([[0.0, shift], [0.0, shift]]), [0.0, 0.0], np.zeros(2), None)
+    region = (np.array([-3 * l0, -3 * l0]), np.array([0.3 + 3 * l0, 1.0]),
+              np.array([-l0, -l0]), np.array([0.3 + l0, 2.0]), 0)
+    sim = Simulation(x, kind, p, [-0.4, -0.4], [0.7, 1.0], loads=True, moving=[(_solid_ids(kind), still)],
+                     solids=[region])
+    sim.step(dt=1e-3)
+    k = sim.to_numpy()["kind"]
+    assert k[n] == REMOVED and k[n + 1] == FLUID
+    assert (k[:n] != REMOVED).all()
+
+
+SLOSH = """
+name = "slosh_test"
+[particles]
+dim = 2
+l0 = 0.02
+[[fluid]]
+lo = [0.0, 0.0]
+hi = [0.4, 0.12]
+[[wall]]
+type = "tank"
+name = "tank"
+lo = [0.0, 0.0]
+hi = [0.4, 0.24]
+[[motion]]
+solid = "tank"
+type = "sine"
+amplitude = [0.01, 0.0]
+rotation_amplitude = 2.0
+period = 0.6
+[domain]
+lo = [-0.2, -0.2]
+hi = [0.6, 0.5]
+[numerics]
+dt = 1.0e-3
+[run]
+end_time = 0.15
+output_interval = 0.01
+"""
+
+
+def _slosh(tmp_path, extra=""):
+    path = tmp_path / "slosh.toml"
+    path.write_text(SLOSH + extra)
+    return load_scene(str(path))
+
+
+def test_resume_of_a_moving_tank_continues_the_same_trajectory(tmp_path, f64):
+    from taichi_mps.app.runner import Runner
+
+    a = Runner(_slosh(tmp_path), str(tmp_path / "a"), quiet=True, checkpoint_every=0.08)
+    a.execute()
+    ref = a.sim.to_numpy()
+    first = tmp_path / "a" / "checkpoints" / sorted(os.listdir(tmp_path / "a" / "checkpoints"))[0]
+    b = Runner(_slosh(tmp_path), str(tmp_path / "b"), quiet=True, resume=str(first))
+    assert a.sim.steps - b.sim.steps >= 50
+    b.execute()
+    got = b.sim.to_numpy()
+    assert b.sim.steps == a.sim.steps
+    assert np.abs(got["x"] - ref["x"]).max() <= 1e-10
+    assert b.sim.work_done() == pytest.approx(a.sim.work_done(), rel=1e-9, abs=1e-15)
+    assert abs(a.sim.work_done()) > 0.0
+    from taichi_mps.io import probes_csv
+
+    rows = probes_csv.read(str(tmp_path / "a" / "probes.csv"))
+    assert rows["W_solids"][-1] == pytest.approx(a.sim.work_done(), rel=1e-9)
+
+
+@pytest.mark.parametrize("change, message", [
+    ('solid = "tank"', None),
+    ('solid = "tnak"', r"motion\[0\]\.solid.*tnak.*the name of a \[\[wall\]\] \(tank\)"),
+    ("period = 0.6", None),
+    ("period = -1.0", "period"),
+    ("phase = 10.0", None),
+    ("phase = 10.0\nfile = \"x.csv\"", 'file: not used by type = "sine"'),
+])
+def test_motion_keys_are_checked(tmp_path, change, message):
+    text = SLOSH
+    key = change.split(" = ")[0]
+    lines = [ln for ln in text.splitlines() if not ln.startswith(key + " =")]
+    at = lines.index("[[motion]]") + 1
+    lines.insert(at, change)
+    path = tmp_path / "m.toml"
+    path.write_text("\n".join(lines))
+    if message is None:
+        load_scene(str(path))
+    else:
+        with pytest.raises(SceneError, match=message):
+            load_scene(str(path))
+
+
+@pytest.mark.parametrize("extra, message", [
+    ({"motion.0.amplitude": [0.5, 0.0]}, "leaves the domain"),
+    ({"motion.0.file": "t.csv"}, "not used by type"),
+    ({"motion.0.axis": [0.0, 0.0, 1.0]}, "only in 3D"),
+])
+def test_bad_motions_are_refused_with_the_key(tmp_path, extra, message):
+    path = tmp_path / "m.toml"
+    path.write_text(SLOSH)
+    sets = [f"{k}={v}" for k, v in extra.items()]
+    with pytest.raises(SceneError, match=message):
+        build(load_scene(str(path), sets))
+
+
+def test_a_table_must_cover_the_run(tmp_path):
+    (tmp_path / "short.csv").write_text("t, dx, dy\n0.0, 0.0, 0.0\n0.1, 0.001, 0.0\n")
+    path = tmp_path / "m.toml"
+    path.write_text(SLOSH.replace('type = "sine"\namplitude = [0.01, 0.0]\nrotation_amplitude = 2.0\nperiod = 0.6',
+                                  'type = "table"\nfile = "short.csv"'))
+    with pytest.raises(SceneError, match="covers t = 0 .. 0.1 s, not run.end_time"):
+        build(load_scene(str(path)))
+    (tmp_path / "short.csv").write_text("t, dx, dy\n0.0, 0.0, 0.0\n1.0, 0.01, 0.0\n")
+    built = build(load_scene(str(path)))
+    assert len(built.motions) == 1 and built.motions[0][0] == 0
