@@ -252,3 +252,64 @@ def test_a_table_must_cover_the_run(tmp_path):
     (tmp_path / "short.csv").write_text("t, dx, dy\n0.0, 0.0, 0.0\n1.0, 0.01, 0.0\n")
     built = build(load_scene(str(path)))
     assert len(built.motions) == 1 and built.motions[0][0] == 0
+
+
+# ---- wave makers, sponge, the sway theory ---------------------------------------------------
+def test_wavenumber_solves_the_dispersion_relation():
+    from taichi_mps.solver.motion import wavenumber
+
+    for T, h in ((0.5, 1.0), (1.0, 0.2), (3.0, 0.1), (10.0, 5.0)):
+        k = wavenumber(T, h, 9.81)
+        assert (2 * np.pi / T) ** 2 == pytest.approx(9.81 * k * np.tanh(k * h), rel=1e-12)
+
+
+@pytest.mark.parametrize("kind", ["piston", "flap"])
+def test_wave_maker_stroke_follows_biesel(kind):
+    from taichi_mps.solver.motion import biesel_ratio, wave_maker, wavenumber
+
+    # the shallow-water limits kh (piston) and kh / 2 (flap), the deep-water limit 2
+    assert biesel_ratio(kind, 1e-3) == pytest.approx(1e-3 if kind == "piston" else 5e-4, rel=1e-3)
+    assert biesel_ratio(kind, 40.0) == pytest.approx(2.0, rel=0.06)
+    H, T, h = 0.02, 1.0, 0.2
+    m = wave_maker(kind, 2, H, T, h, 2.0, [0.0, 0.0], None)
+    kh = wavenumber(T, h) * h
+    if kind == "piston":
+        stroke = 2 * m.a[0]
+        assert m.theta_a == 0.0
+    else:
+        stroke = 2 * h * np.tan(abs(m.theta_a))
+        # the paddle's top moves along +x while the sine is positive
+        x, _ = m.place(np.array([[0.0, h]]), 2.0 + T / 4)
+        assert x[0, 0] > 0
+    assert stroke * biesel_ratio(kind, kh) == pytest.approx(H, rel=1e-12)
+
+
+def test_sponge_damps_by_its_ramp_and_only_inside(precision):
+    from taichi_mps.solver.sponge import Sponge
+    from taichi_mps.state import ParticleState
+
+    xs = np.array([[0.5, 0.1], [1.0, 0.1], [1.25, 0.1], [1.5, 0.1], [2.0, 0.1], [1.25, 0.9]])
+    st = ParticleState(len(xs), 2)
+    st.load(xs, np.full(len(xs), FLUID), v=np.tile([0.3, -0.2], (len(xs), 1)))
+    sp = Sponge(st, [([1.0, 0.0], [2.0, 0.5], 0, 1.0, 2.0, 8.0)])
+    sp.damp(0.01)
+    v = st.v.to_numpy()
+    s = np.clip((xs[:, 0] - 1.0) / 1.0, 0, 1)
+    factor = np.exp(-8.0 * s ** 2 * 0.01)
+    factor[0] = factor[-1] = 1.0   # outside the box
+    assert np.allclose(v, np.array([0.3, -0.2]) * factor[:, None], rtol=1e-6 if precision == "f32" else 1e-14)
+
+
+def test_sway_theory_is_quasi_static_for_slow_forcing():
+    """Forced far below T1 the surface tilts with the acceleration: x_c - X - L/2 =
+    -X'' L^2 / (12 g h), the centre of a plane tilted by -X''/g."""
+    from taichi_mps.validate import sway
+
+    L, h = sway.LENGTH, sway.DEPTH
+    T1 = sway.linear_period(L, h)
+    T = 40 * T1
+    t = np.array([1.6 * T, 1.7 * T, 1.85 * T])
+    got = sway.theory(T, t)
+    w = 2 * np.pi / T
+    acc = -sway.AMPLITUDE * w ** 2 * np.sin(w * t)   # past the ramp
+    assert np.allclose(got, -acc * L ** 2 / (12 * 9.81 * h), rtol=2e-3, atol=1e-3 * np.abs(got).max())

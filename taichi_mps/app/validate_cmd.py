@@ -1,4 +1,4 @@
-"""``python -m taichi_mps validate [gradient|onset|hydrostatic|lobovsky|dambreak|spheric2|forces|sloshing|all] [--quick]``.
+"""``python -m taichi_mps validate [gradient|onset|hydrostatic|lobovsky|dambreak|spheric2|forces|sloshing|sway|wavemaker|all] [--quick]``.
 
 The front end of :mod:`taichi_mps.validate` (which runs no argument parsing itself).
 Writes ``renders/validation/<case>/report.md`` (tables, plots, CSVs), prints the headline
@@ -14,13 +14,15 @@ from .args import Parser, backend_args, positive
 from ..solver.methods import NAMES as METHODS
 from .runner import run_quiet
 
-CASES = ("gradient", "onset", "hydrostatic", "lobovsky", "dambreak", "spheric2", "forces", "sloshing", "all")
+CASES = ("gradient", "onset", "hydrostatic", "lobovsky", "dambreak", "spheric2", "forces", "sloshing", "sway", "wavemaker",
+         "all")
 CASES_HELP = ("gradient: the corrected gradient on linear and smooth fields (seed paper §4(1)); onset: a "
               "released column against potential flow; hydrostatic: still tanks, the named methods (§4(2)); "
               "lobovsky: Lobovsky et al. (2014) gauges and sensors; dambreak: the surge front against Martin & "
               "Moyce (1952); spheric2: SPHERIC test 2 (Kleefsman et al. 2005); forces: loads on solids against "
-              "hydrostatics; sloshing: a free standing wave against linear theory, with its energy per term; all: every "
-              "case (default)")
+              "hydrostatics; sloshing: a free standing wave against linear theory, with its energy per term; sway: a "
+              "tank swayed from rest against linear modal theory; wavemaker: a piston's waves against Biesel's "
+              "transfer function and linear dispersion, and the sponge's reflection; all: every case (default)")
 
 
 def spacings(text):
@@ -87,7 +89,7 @@ def main(argv):
     p.add_argument("--jobs", type=int, default=1,
                    help="lobovsky, spheric2 (and all): runs of their resolution studies at once, each in its own process")
     p.add_argument("--reuse", action="store_true",
-                   help="hydrostatic, lobovsky, dambreak, spheric2: read finished runs with the same configuration instead of rerunning")
+                   help="hydrostatic, lobovsky, dambreak, spheric2, wavemaker: read finished runs with the same configuration instead of rerunning")
     p.add_argument("--l0-3d", type=spacings, default=(), metavar="L0[,L0...]",
                    help="spheric2 (and all): also run the 3D case at these lattice spacings [m], e.g. 0.025 "
                         "(42k fluid particles, 96 min to 6 s on two CPU cores); the report compares each with the "
@@ -104,7 +106,8 @@ def main(argv):
     a = p.parse_args(argv)
     sets = numerics_sets(p, a.sets, a.method)
     if sets and a.case in ("gradient", "onset", "hydrostatic"):
-        p.error(f"--set and --method apply to lobovsky, dambreak, spheric2, forces, sloshing (and all), not to {a.case} "
+        p.error(f"--set and --method apply to lobovsky, dambreak, spheric2, forces, sloshing, sway, wavemaker (and all), "
+                f"not to {a.case} "
                 f"(it compares the presets itself)")
     if a.realisations < 0:
         p.error(f"--realisations {a.realisations}: expected 0 or more")
@@ -117,7 +120,7 @@ def main(argv):
         p.error(f"--jobs {a.jobs}: expected at least 1")
     if a.l0_3d and a.case not in ("spheric2", "all"):
         p.error(f"--l0-3d applies to spheric2 (and all), not to {a.case}")
-    if sets and a.case == "sloshing":
+    if sets and a.case in ("sloshing", "sway"):
         from ..errors import SceneError
         from ..validate.sloshing import params_for
 
@@ -170,10 +173,18 @@ def main(argv):
             from ..validate import forces as m
 
             rep, res = m.run(out, run_quiet, quick=a.quick, numerics=_as_numerics(sets))
-        else:
+        elif case == "sloshing":
             from ..validate import sloshing as m
 
             rep, res = m.run(out, quick=a.quick, numerics=_as_numerics(sets))
+        elif case == "sway":
+            from ..validate import sway as m
+
+            rep, res = m.run(out, quick=a.quick, numerics=_as_numerics(sets))
+        else:
+            from ..validate import wavemaker as m
+
+            rep, res = m.run(out, run_quiet, quick=a.quick, reuse=a.reuse, numerics=_as_numerics(sets))
         print(rep.markdown())
         print(f"[{case}] report: {os.path.join(out, 'report.md')}", file=sys.stderr)
         table[case] = summary.rows(case, m.headline(res), a.quick) if not sets else []

@@ -41,6 +41,8 @@ class BuiltScene:
     volumes: dict = None
     # the solids in prescribed motion: (wall index, particle ids, solver Motion) per [[motion]]
     motions: list = None
+    # the sponge zones as the solver takes them (:class:`~taichi_mps.solver.sponge.Sponge`)
+    sponges: list = None
 
     def moving(self):
         """(particle ids, Motion) of each moving solid, as the simulation takes them."""
@@ -64,7 +66,19 @@ def build(scene: Scene, warn: Optional[Callable[[str], None]] = None,
     x, kind, v, owner, shapes = _particles(scene, origin, warn, regions)
     volumes = {i: (s.lattice_volume, abs(s.signed_measure())) for i, s in shapes.items()}
     motions = build_motions(scene, x, owner)
-    return BuiltScene(scene, params, x, kind, v, owner, origin, regions, obstacles(scene, shapes), volumes, motions)
+    return BuiltScene(scene, params, x, kind, v, owner, origin, regions, obstacles(scene, shapes), volumes, motions,
+                      sponge_zones(scene))
+
+
+def sponge_zones(scene: Scene):
+    """(lo, hi, axis, start, end, rate) of every [[sponge]]: the ramp runs from the entry face
+    (the side waves come in by) to the far one."""
+    out = []
+    for z in scene.sponge:
+        axis = "xyz".index(z.direction[1])
+        start, end = (z.lo[axis], z.hi[axis]) if z.direction[0] == "+" else (z.hi[axis], z.lo[axis])
+        out.append((list(z.lo), list(z.hi), axis, start, end, z.rate))
+    return out
 
 
 def solver_params(scene: Scene) -> SolverParams:

@@ -17,6 +17,7 @@ _TITLES = {
     "particles.": "`[particles]` (required)", "domain.": "`[domain]` (required)",
     "[[fluid]] ": "`[[fluid]]` (one or more boxes of fluid)", "[[wall]] ": "`[[wall]]` (tanks and solid boxes)",
     "[[motion]] ": "`[[motion]]` (prescribed rigid motion of a named wall)",
+    "[[sponge]] ": "`[[sponge]]` (a wave-absorbing zone)",
     "physics.": "`[physics]`",
     "numerics.": "`[numerics]` (the method: `method` names a preset, the other keys override it; shipped scenes "
                  "run the default)",

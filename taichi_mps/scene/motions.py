@@ -6,7 +6,7 @@ import os
 import numpy as np
 
 from ..errors import SceneError
-from ..solver.motion import SineMotion, TableMotion
+from ..solver.motion import SineMotion, TableMotion, wave_maker
 
 # poses sampled per period (sine) or per table interval, and at most, for the domain check
 SAMPLES_PER_PERIOD = 64
@@ -67,8 +67,13 @@ def build_motions(scene, x, owner):
         pts = x[ids]
         pivot = (np.asarray(m.pivot, np.float64) if m.pivot is not None
                  else 0.5 * (pts.min(0) + pts.max(0)))
-        axis = m.axis if m.axis is not None else [0.0, 0.0, 1.0]
-        if m.type == "sine":
+        axis = m.axis if m.axis is not None else ([0.0, 1.0, 0.0] if m.type == "flap" else [0.0, 0.0, 1.0])
+        if m.type in ("piston", "flap"):
+            g = float(np.linalg.norm(scene.physics.gravity)) or 9.81
+            motion = wave_maker(m.type, d, m.wave_height, m.period, m.depth, m.ramp, pivot, axis, g)
+            times = np.linspace(0.0, scene.run.end_time,
+                                int(min(MAX_SAMPLES, SAMPLES_PER_PERIOD * scene.run.end_time / m.period + 2)))
+        elif m.type == "sine":
             amp = m.amplitude if m.amplitude is not None else [0.0] * d
             motion = SineMotion(d, amp, m.rotation_amplitude, pivot, axis, m.period, m.phase, m.ramp)
             times = np.linspace(0.0, scene.run.end_time,

@@ -129,7 +129,7 @@ class Wall:
                                                    "default the origin")
 
 
-MOTION_TYPES = ("sine", "table")
+MOTION_TYPES = ("sine", "table", "piston", "flap")
 
 
 @dataclass
@@ -139,25 +139,45 @@ class Motion:
     type: str = spec(kind=str, choices=MOTION_TYPES,
                      doc="sine: d = r(t) a sin(2 pi t / T + phase), the angle likewise; table: a CSV of "
                          "t, displacement (one column per axis) and optionally an angle, interpolated by "
-                         "monotone cubic Hermite (Fritsch & Carlson 1980)")
+                         "monotone cubic Hermite (Fritsch & Carlson 1980); piston, flap: wave makers "
+                         "making waves along +x of wave_height and period by Biesel's transfer function")
     amplitude: Optional[List[float]] = spec(None, kind="vector", optional=True, units="m",
                                             doc="sine: displacement amplitude per axis; default none")
     rotation_amplitude: float = spec(0.0, kind=float, lo=-90.0, hi=90.0, units="deg",
                                      doc="sine: angle amplitude about pivot (and axis in 3D)")
     period: Optional[float] = spec(None, kind=float, lo=0.0, lo_open=True, optional=True, units="s",
-                                   doc="sine: the period T")
+                                   doc="sine, piston, flap: the period T")
+    wave_height: Optional[float] = spec(None, kind=float, lo=0.0, lo_open=True, optional=True, units="m",
+                                        doc="piston, flap: the target height H of the progressive wave")
+    depth: Optional[float] = spec(None, kind=float, lo=0.0, lo_open=True, optional=True, units="m",
+                                  doc="piston, flap: the still-water depth at the paddle (Biesel's h)")
     phase: float = spec(0.0, kind=float, units="deg", doc="sine: phase at t = 0")
     ramp: float = spec(0.0, kind=float, lo=0.0, units="s",
-                       doc="sine: the amplitude grows from 0 over this time, r(t) = (1 - cos(pi t / ramp)) / 2; "
+                       doc="sine, piston, flap: the amplitude grows from 0 over this time, r(t) = (1 - cos(pi t / ramp)) / 2; "
                            "0: none (the solid starts at its t = 0 pose with its velocity then)")
     file: Optional[str] = spec(None, kind=str, optional=True,
                                doc="table: CSV rows t, dx, dy(, dz)(, angle in deg), t increasing from <= 0 "
                                    "past run.end_time; relative to the scene file")
     pivot: Optional[List[float]] = spec(None, kind="vector", optional=True, units="m",
-                                        doc="the point rotations are about, where the solid was built; "
-                                            "default the centre of the solid's particles' bounding box")
+                                        doc="the point rotations are about, where the solid was built (flap: "
+                                            "the hinge, on the bed); default the centre of the solid's "
+                                            "particles' bounding box")
     axis: Optional[List[float]] = spec(None, kind="vector3", optional=True,
-                                       doc="3D: the rotation axis (needed with a rotation)")
+                                       doc="3D: the rotation axis (needed with a rotation; flap: default [0, 1, 0])")
+
+
+SPONGE_DIRECTIONS = ("+x", "-x", "+y", "-y", "+z", "-z")
+
+
+@dataclass
+class Sponge:
+    lo: List[float] = spec(kind="vector", units="m", doc="lower corner of the zone")
+    hi: List[float] = spec(kind="vector", units="m", doc="upper corner")
+    direction: str = spec("+x", kind=str, choices=SPONGE_DIRECTIONS,
+                          doc="the way waves travel into it: its damping grows from 0 at that entry to rate "
+                              "at the far side, as ((distance in) / (zone length))^2")
+    rate: float = spec(10.0, kind=float, lo=0.0, lo_open=True, units="1/s",
+                       doc="the largest damping rate: u *= exp(-rate s^2 dt) (Altomare et al. 2017, Coast. Eng. 127)")
 
 
 @dataclass
@@ -232,6 +252,7 @@ class Scene:
     physics: Physics = spec(None, kind=Physics, optional=True, doc="material and gravity")
     wall: List[Wall] = spec([], kind=(list, Wall), doc="tanks and obstacles")
     motion: List[Motion] = spec([], kind=(list, Motion), doc="prescribed rigid motion of named walls")
+    sponge: List[Sponge] = spec([], kind=(list, Sponge), doc="wave-absorbing zones")
     numerics: Numerics = spec(None, kind=Numerics, optional=True, doc="the method and its solver")
     run: Run = spec(None, kind=Run, optional=True, doc="duration and output intervals")
     probe: List[Probe] = spec([], kind=(list, Probe), doc="measurements written to probes.csv")
@@ -248,7 +269,8 @@ class Scene:
 
 # the sections, in the order scenes/README.md documents them (key prefix, section)
 SECTIONS = (("", Scene), ("particles.", Particles), ("domain.", Domain), ("[[fluid]] ", Fluid), ("[[wall]] ", Wall),
-            ("[[motion]] ", Motion), ("physics.", Physics), ("numerics.", Numerics), ("run.", Run), ("[[probe]] ", Probe),
+            ("[[motion]] ", Motion),
+            ("[[sponge]] ", Sponge), ("physics.", Physics), ("numerics.", Numerics), ("run.", Run), ("[[probe]] ", Probe),
             ("render.", Render), ("render.camera.", Camera), ("health.", Health))
 
 
@@ -394,11 +416,16 @@ def _check_semantics(s: Scene, c: _Checker):
         vec(m.amplitude, key + ".amplitude")
         vec(m.pivot, key + ".pivot")
         given = {f.name for f in dataclasses.fields(m) if getattr(m, f.name) != f.default}
-        own = {"sine": {"amplitude", "rotation_amplitude", "period", "phase", "ramp"}, "table": {"file"}}
-        for k in sorted(given & (own["sine"] | own["table"]) - own[m.type]):
+        paddle = {"wave_height", "depth", "period", "ramp"}
+        own = {"sine": {"amplitude", "rotation_amplitude", "period", "phase", "ramp"}, "table": {"file"},
+               "piston": paddle, "flap": paddle}
+        for k in sorted(given & set().union(*own.values()) - own[m.type]):
             c.fail(f"{key}.{k}", f'not used by type = "{m.type}"')
-        if m.type == "sine" and m.period is None:
-            c.fail(key + ".period", 'required for type = "sine"')
+        needed = {"sine": ("period",), "piston": ("period", "wave_height", "depth"),
+                  "flap": ("period", "wave_height", "depth", "pivot")}.get(m.type, ())
+        for k in needed:
+            if getattr(m, k) is None:
+                c.fail(f"{key}.{k}", f'required for type = "{m.type}"' + (" (the hinge)" if k == "pivot" else ""))
         if m.type == "table" and m.file is None:
             c.fail(key + ".file", 'required for type = "table"')
         if d == 2 and m.axis is not None:
@@ -407,6 +434,11 @@ def _check_semantics(s: Scene, c: _Checker):
             c.bad(key + ".axis", m.axis, "a non-zero vector")
         if d == 3 and m.axis is None and m.type == "sine" and m.rotation_amplitude != 0.0:
             c.fail(key + ".axis", "required in 3D with a rotation_amplitude")
+    for i, z in enumerate(s.sponge):
+        key = f"sponge[{i}]"
+        box(z.lo, z.hi, key, lattice=False)
+        if z.direction[1] == "z" and d == 2:
+            c.bad(key + ".direction", z.direction, "+x, -x, +y or -y in 2D")
     names = set()
     for i, p in enumerate(s.probe):
         key = f"probe[{i}]"

@@ -14,6 +14,15 @@ the same functions as the positions, so a wall carries the velocity its position
   ``w = 2 pi / T``, with the ramp ``r(t) = (1 - cos(pi t / t_r)) / 2`` for ``t < t_r``, 1 after
   (Hann: r, r' continuous; DualSPHysics' ``mvrectsinu``/``mvrotsinu`` are the same motion with
   a linear ramp);
+* the piston and flap wave makers (:func:`wave_maker`): a :class:`SineMotion` whose stroke gives
+  a target wave height by Biesel's linear wave-maker theory (Biesel & Suquet 1951; Dean &
+  Dalrymple 1991, *Water wave mechanics for engineers and scientists*, §6.3): with k from the
+  dispersion relation w^2 = g k tanh(k h), the wave height over the stroke S is
+
+      piston:  H / S = 2 (cosh 2kh - 1) / (sinh 2kh + 2kh),
+      flap (hinged at the bed, S the stroke at the still-water level):
+               H / S = 4 (sinh kh / kh) (kh sinh kh - cosh kh + 1) / (sinh 2kh + 2kh);
+
 * :class:`TableMotion`: samples ``t_k, d_k, theta_k`` joined by piecewise cubic Hermite
   interpolation with finite-difference slopes (Fritsch & Carlson 1980, SIAM J. Numer. Anal. 17:
   monotone, C1: positions and velocities continuous, no overshoot between samples); the slope at
@@ -158,3 +167,42 @@ class TableMotion(Motion):
     def pose(self, t: float) -> Pose:
         val, rate = self.sample(t)
         return _pose(self.dim, self.axis, val[:-1], rate[:-1], val[-1], rate[-1])
+
+
+def wavenumber(period: float, depth: float, g: float = 9.81) -> float:
+    """k of linear waves of ``period`` on ``depth``: w^2 = g k tanh(k h) (Newton from the deep-water k)."""
+    w2 = (2.0 * math.pi / period) ** 2
+    k = max(w2 / g, math.sqrt(w2 / (g * depth)))
+    for _ in range(50):
+        th = math.tanh(k * depth)
+        f = g * k * th - w2
+        df = g * th + g * k * depth * (1.0 - th * th)
+        step = f / df
+        k -= step
+        if abs(step) <= 1e-15 * k:
+            break
+    return k
+
+
+def biesel_ratio(kind: str, kh: float) -> float:
+    """H / S of a ``"piston"`` or ``"flap"`` wave maker at ``kh`` (module docstring)."""
+    s2, c2 = math.sinh(2 * kh), math.cosh(2 * kh)
+    if kind == "piston":
+        return 2.0 * (c2 - 1.0) / (s2 + 2 * kh)
+    sh, ch = math.sinh(kh), math.cosh(kh)
+    return 4.0 * (sh / kh) * (kh * sh - ch + 1.0) / (s2 + 2 * kh)
+
+
+def wave_maker(kind, dim, wave_height, period, depth, ramp, pivot, axis, g=9.81) -> "SineMotion":
+    """The paddle's motion for waves of ``wave_height`` and ``period`` travelling along +x on
+    still ``depth``: a piston's stroke S = H / (H/S), or a flap hinged at ``pivot`` (on the bed)
+    turning by atan(S / 2 h)."""
+    kh = wavenumber(period, depth, g) * depth
+    stroke = wave_height / biesel_ratio(kind, kh)
+    if kind == "piston":
+        amp = [0.5 * stroke] + [0.0] * (dim - 1)
+        return SineMotion(dim, amp, 0.0, pivot, axis, period, 0.0, ramp)
+    angle = math.degrees(math.atan(0.5 * stroke / depth))
+    # the paddle's top moves along +x for a positive sine: clockwise in the x-y plane, a
+    # positive turn about +y in 3D
+    return SineMotion(dim, [0.0] * dim, -angle if dim == 2 else angle, pivot, axis, period, 0.0, ramp)

@@ -33,6 +33,7 @@ from .moving import MovingSolids
 from .params import SolverParams
 from .pressure import PressureSystem
 from .shifting import Shifting
+from .sponge import Sponge
 from .step import StepKernels
 from .stepping import TimeStepper
 from .undo import StateBuffer
@@ -60,7 +61,7 @@ PHASES = ("grid", "explicit", "density_surface", "ppe_source", "cg", "pressure_g
 # the terms that move the fluid, each after the kernel that applies it: observers only (an
 # energy budget per term, :mod:`.energy_terms`); "explicit" ends after the first two,
 # "pressure_gradient" after the last three (those that run)
-TERMS = ("gravity_viscosity", "collision", "pressure", "fluid_collision", "shifting")
+TERMS = ("gravity_viscosity", "collision", "pressure", "fluid_collision", "sponge", "shifting")
 
 
 def _no_mark(phase):
@@ -91,13 +92,14 @@ class Simulation:
     """
 
     def __init__(self, x, kind, params: SolverParams, domain_lo, domain_hi, v=None, capacity=None,
-                 solids=(), loads=False, moving=()):
+                 solids=(), loads=False, moving=(), sponges=()):
         """``solids``: wall regions (outer_lo, outer_hi, hollow_lo, hollow_hi[, moving solid])
         inside which a fluid particle has leaked through a wall; it is then removed and counted
         (a region of a moving solid, by its index in ``moving``, is tested in the solid's frame).
         ``loads``: book what the fluid exchanges with every wall and dummy particle
         (:meth:`take_impulse`).  ``moving``: (particle ids, :class:`~.motion.Motion`) of each
-        solid in prescribed motion (:mod:`.moving`; needs ``loads``)."""
+        solid in prescribed motion (:mod:`.moving`; needs ``loads``).  ``sponges``: wave-absorbing
+        zones (:class:`~.sponge.Sponge`'s)."""
         backend.current()  # init() must have run
         x = np.asarray(x, np.float64)
         if x.ndim != 2 or x.shape[1] != params.dim:
@@ -143,6 +145,7 @@ class Simulation:
             self.moving = MovingSolids(self.state, moving, self.undo_buffer, self.reaction)
             self.moving.place(0.0)
         self.health = HealthCheck(self.state, self.undo_buffer, params.l0, solids, frames=self.moving)
+        self.sponge = Sponge(self.state, sponges) if sponges else None
         m = params.rho * params.l0 ** self.dim
         fluid = kinds == FLUID
         v0 = np.zeros_like(x) if v is None else np.asarray(v, np.float64)
@@ -346,6 +349,9 @@ class Simulation:
         if w.collision is not None:
             w.collision.collide(dt)
             term("fluid_collision")
+        if self.sponge is not None:
+            self.sponge.damp(dt)
+            term("sponge")
         if w.shifting is not None:
             w.shifting.shift(dt)
             term("shifting")

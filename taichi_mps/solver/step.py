@@ -9,9 +9,12 @@ Nakaza §2(2)).  The :class:`~taichi_mps.solver.simulation.Simulation` calls the
 5. :meth:`StepKernels.correct`    p = max(p, 0) (``clamp_negative``), then eqs. (9), (10):
    u' = -dt/rho grad p, u = u* + u', r = r* + dt u'
 6. the dynamic particle collision (:mod:`.collision`), with ``collision_model = "dynamic"``
-7. particle shifting (:mod:`.shifting`), when ``numerics.shifting`` is on
+7. the sponge zones' damping (:mod:`.sponge`), where a scene has them
+8. particle shifting (:mod:`.shifting`), when ``numerics.shifting`` is on
 
-Only FLUID particles move; walls and dummies are fixed (zero velocity, no-slip).  With a
+Only FLUID particles move here.  Walls and dummies are fixed (zero velocity, no-slip), or, for
+a solid in prescribed motion, placed by :mod:`.moving` at the end of stage 1 with the solid's
+velocity, which viscosity, collision and the PPE source then read.  With a
 :class:`~.reaction.Reaction`, the kernels that couple the fluid to walls and dummies also book,
 from the same state, the reaction of every pair term at the wall or dummy particle
 (:mod:`.reaction`).
