@@ -313,3 +313,105 @@ def test_sway_theory_is_quasi_static_for_slow_forcing():
     w = 2 * np.pi / T
     acc = -sway.AMPLITUDE * w ** 2 * np.sin(w * t)   # past the ramp
     assert np.allclose(got, -acc * L ** 2 / (12 * 9.81 * h), rtol=2e-3, atol=1e-3 * np.abs(got).max())
+
+
+def test_a_probe_fixed_to_a_moving_tank_reads_in_its_frame(tmp_path):
+    """A water_level gauge and a kernel pressure probe with frame = "tank" read the same from
+    the moved and rotated snapshot as fixed probes read from the tank where it was built."""
+    from taichi_mps.scene.probes import make_probes
+
+    probes = """
+[[probe]]
+name = "gauge"
+kind = "water_level"
+x = [0.05]
+level = "depth"
+frame = "tank"
+[[probe]]
+name = "p"
+kind = "pressure"
+method = "kernel"
+position = [0.2, 0.05]
+frame = "tank"
+"""
+    built = build(_slosh(tmp_path, probes))
+    moving = make_probes(built.scene, built.x, built.kind, built.motions)
+    fixed = make_probes(built.scene, built.x, built.kind)
+    m = built.motions[0][2]
+    rng = np.random.default_rng(3)
+    snap = {"x": built.x, "kind": built.kind, "p": rng.uniform(0, 1000, len(built.x)),
+            "v": np.zeros_like(built.x), "n": np.zeros(len(built.x))}
+    t = 0.4   # the tank displaced and turned by about 2 degrees
+    moved = dict(snap, x=m.place(built.x, t)[0])
+    assert np.abs(m.place(built.x, t)[0] - built.x).max() > 0.005
+    for a, b in zip(moving, fixed):
+        assert a(moved, t) == pytest.approx(b(snap), rel=1e-9)
+    with pytest.raises(SceneError, match=r"probe\[0\]\.frame"):
+        _slosh(tmp_path, probes.replace('frame = "tank"', 'frame = "lid"', 1))
+
+
+def _views(tmp_path, apply, extra=()):
+    from taichi_mps.state import FLUID as _F
+
+    sc = load_scene(str(_write(tmp_path)), [f"motion.0.apply={apply}", *extra])
+    b = build(sc)
+    sim = Simulation(b.x, b.kind, b.params, sc.domain.lo, sc.domain.hi, v=b.v, solids=b.regions, loads=True,
+                     moving=b.moving(), frame_motion=b.frame_motion())
+    m = b.motions[0][2]
+    fl = b.kind == _F
+    xc, check = [], []
+    while sim.time < 0.6 - 1e-9:
+        info = sim.step(dt=1e-3)
+        x = sim.state.x.to_numpy()[fl]
+        xc.append((m.to_built(x, sim.time) if apply == "walls" else x).mean(0))
+        check.append(info.health.energy_change)
+    out = np.array(xc), np.array(check), sim.work_done()
+    sim.release()
+    return out
+
+
+def _write(tmp_path):
+    path = tmp_path / "views.toml"
+    path.write_text(SLOSH)
+    return path
+
+
+def test_the_tank_fixed_view_agrees_with_moving_walls(tmp_path, f64):
+    """The same sway and roll, started from rest (a ramp), as moving walls and as the frame's
+    inertial forces on a fixed tank: the water's centre of mass in the tank's frame agrees
+    (measured: 1.5% of its swing).  (Without a ramp the two start differently: water at rest
+    in the world against water at rest in the tank.)"""
+    a, ca, wa = _views(tmp_path, "walls", ["motion.0.ramp=0.3"])
+    b, cb, wb = _views(tmp_path, "frame", ["motion.0.ramp=0.3"])
+    swing = np.abs(a - a[0]).max(0)
+    assert swing[0] > 5e-3   # the water does slosh
+    assert np.abs(a - b).max(0)[0] <= 0.03 * swing[0]
+    assert np.abs(a - b).max(0)[1] <= 0.03 * swing[0]
+    assert wa > 0 and wb > 0   # both views put work in
+
+
+def test_incident_and_reflected_waves_are_separated():
+    """Mansard & Funke's three-gauge separation recovers a synthetic incident + reflected wave."""
+    from taichi_mps.validate.wavemaker import fit, separate
+
+    k, w = 5.0, 2 * np.pi
+    xg = [0.6, 1.0, 1.4]
+    t = np.linspace(0, 10, 2001)
+    aI, aR, phI, phR = 0.01, 0.0012, 0.3, -1.1
+    z = []
+    for x in xg:
+        eta = 0.2 + aI * np.cos(w * t - k * x + phI) + aR * np.cos(w * t + k * x + phR)
+        A, B, C = fit(t, eta, w)
+        assert C == pytest.approx(0.2, abs=1e-12)
+        z.append(A - 1j * B)
+    I, R = separate(z, xg, k)
+    assert abs(I) == pytest.approx(aI, rel=1e-9) and abs(R) == pytest.approx(aR, rel=1e-9)
+    assert -np.polyfit(xg, np.unwrap(np.angle(np.array(z) - R * np.exp(1j * k * np.array(xg)))), 1)[0] == \
+        pytest.approx(k, rel=1e-9)
+
+
+def test_response_peak_is_the_parabola_vertex():
+    from taichi_mps.validate.sway import peak_period
+
+    rs = [dict(ratio=r, response=1.0 - 4 * (r - 0.97) ** 2) for r in (0.8, 0.9, 0.95, 1.0, 1.05, 1.1)]
+    assert peak_period(rs) == pytest.approx(0.97, abs=1e-12)

@@ -56,7 +56,7 @@ class Outputs:
         self.renderer = renderer
         self.frame_every = scene.render.frame_interval if frame_every is None else frame_every
         self.checkpoint_every = scene.run.checkpoint_interval if checkpoint_every is None else checkpoint_every
-        self.probes = make_probes(scene, built.x, built.kind)
+        self.probes = make_probes(scene, built.x, built.kind, built.motions)
         self.budget = EnergyBudget(scene, built.x, built.kind, built.v, built.obstacles)
         self.energy = {"E0": self.budget.e0, "released": self.budget.released, "scale": self.budget.scale,
                        "scale_is": self.budget.scale_name,
@@ -162,7 +162,7 @@ class Outputs:
                     "close_fraction": diag["close_fraction"], "surface_fraction": diag["surface_fraction"],
                     "spray_fraction": diag["spray_fraction"]})
         for p in self.probes:
-            row[p.name] = p(snap)
+            row[p.name] = p(snap, sim.time)
         self.table.add(row)
         self._track(diag, sim.time)
         if self.forces is not None:

@@ -116,7 +116,8 @@ class Runner:
         self.params = self.built.params
         x, kind, v = self.built.x, self.built.kind, self.built.v
         self.sim = Simulation(x, kind, self.params, scene.domain.lo, scene.domain.hi, v=v, solids=self.built.regions,
-                              loads=books_loads(scene), moving=self.built.moving(), sponges=self.built.sponges)
+                              loads=books_loads(scene), moving=self.built.moving(), sponges=self.built.sponges,
+                              frame_motion=self.built.frame_motion())
         self.fingerprint = fingerprint(scene, len(x))
         if renderer is None and renderer_factory is not None:
             renderer = renderer_factory(self.sim.state.capacity)

@@ -46,7 +46,11 @@ class BuiltScene:
 
     def moving(self):
         """(particle ids, Motion) of each moving solid, as the simulation takes them."""
-        return [(ids, m) for _, ids, m in (self.motions or [])]
+        return [(ids, m) for _, ids, m in (self.motions or []) if m.apply == "walls"]
+
+    def frame_motion(self):
+        """The Motion whose frame the run is in (``apply = "frame"``), or None."""
+        return next((m for _, _, m in (self.motions or []) if m.apply == "frame"), None)
 
     @property
     def n(self) -> int:
@@ -402,7 +406,7 @@ def solid_regions(scene: Scene):
     beyond the wall's face (measured: up to 1 mm at l0 = 5 cm on the SPHERIC obstacle)."""
     l0 = scene.particles.l0
     dummy = builder.default_dummy_layers(scene.numerics.re_nd)
-    frame = {m.solid: k for k, m in enumerate(scene.motion)}
+    frame = {m.solid: k for k, m in enumerate(x for x in scene.motion if x.apply == "walls")}
     out = []
     for w in scene.wall:
         if w.type == "mesh":

@@ -56,7 +56,8 @@ def _number(text):
 
 
 def build_motions(scene, x, owner):
-    """[(wall index, particle ids, Motion)] of the scene's ``[[motion]]`` entries, in order."""
+    """[(wall index, particle ids, Motion)] of the scene's ``[[motion]]`` entries, in order (the
+    Motion's ``apply``: the entry's, walls or frame)."""
     d = scene.particles.dim
     by_name = {w.name: i for i, w in enumerate(scene.wall) if w.name}
     out = []
@@ -91,7 +92,9 @@ def build_motions(scene, x, owner):
             mids = 0.5 * (t[1:] + t[:-1])
             times = np.concatenate([[0.0, scene.run.end_time], inner, mids[(mids > 0) & (mids < scene.run.end_time)]])
             times = times[:: max(1, len(times) // MAX_SAMPLES)]
-        _check_swept(scene, motion, pts, times, f"{where}")
+        motion.apply = m.apply
+        if m.apply == "walls":
+            _check_swept(scene, motion, pts, times, f"{where}")
         out.append((wall, ids, motion))
     return out
 

@@ -72,8 +72,11 @@ class Probe:
     """One configured probe: its settings, the lattice constants it needs, and (for a
     nearest-wall pressure probe) the wall particle it reads, chosen at t = 0."""
 
-    def __init__(self, cfg, l0, dim, rho, x0, kind0, *, re_nd, beta):
+    def __init__(self, cfg, l0, dim, rho, x0, kind0, *, re_nd, beta, frame=None):
+        """``frame``: the :class:`~taichi_mps.solver.motion.Motion` of the solid the probe is
+        fixed to (``[[probe]] frame``): it then measures in the frame that solid was built in."""
         self.name = cfg.name
+        self.frame = frame
         self.kind = cfg.kind
         self.cfg = cfg
         self.l0 = l0
@@ -100,7 +103,10 @@ class Probe:
             out["particle"] = self.index
         return out
 
-    def __call__(self, snap) -> float:
+    def __call__(self, snap, t: float = 0.0) -> float:
+        """The probe's value in the snapshot ``snap`` taken at time ``t``."""
+        if self.frame is not None:
+            snap = dict(snap, x=self.frame.to_built(snap["x"], t))
         return self.measure(self, snap)
 
 
@@ -251,8 +257,13 @@ def _density_mean(pr, snap):
 PROBE_KINDS = tuple(_KINDS)
 
 
-def make_probes(scene, x0, kind0):
+def make_probes(scene, x0, kind0, motions=()):
+    """The scene's probes; ``motions``: the built scene's (wall index, ids, Motion) entries, for
+    the probes fixed to a moving solid."""
     ph = scene.physics
     n = scene.numerics
-    return [Probe(c, scene.particles.l0, scene.particles.dim, ph.rho, x0, kind0, re_nd=n.re_nd, beta=n.beta)
+    # (a solid whose frame the run is in does not move: its probes need no transform)
+    by_solid = {scene.wall[w].name: m for w, _, m in (motions or ()) if m.apply == "walls"}
+    return [Probe(c, scene.particles.l0, scene.particles.dim, ph.rho, x0, kind0, re_nd=n.re_nd, beta=n.beta,
+                  frame=by_solid.get(c.frame) if c.frame else None)
             for c in scene.probe]

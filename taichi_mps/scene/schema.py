@@ -164,6 +164,9 @@ class Motion:
                                             "particles' bounding box")
     axis: Optional[List[float]] = spec(None, kind="vector3", optional=True,
                                        doc="3D: the rotation axis (needed with a rotation; flap: default [0, 1, 0])")
+    apply: str = spec("walls", kind=str, choices=("walls", "frame"),
+                      doc="walls: the solid moves; frame: it stays and the run is in its frame, the fluid "
+                          "feeling the motion's inertial forces (the tank-fixed view; the only motion)")
 
 
 SPONGE_DIRECTIONS = ("+x", "-x", "+y", "-y", "+z", "-z")
@@ -217,6 +220,9 @@ class Probe:
                      doc="front: the leading fluid particle, or the leading particle of the largest "
                          "connected body (pairs closer than 1.5 l0 linked; spray and droplets ahead of "
                          "the surge ignored)")
+    frame: str = spec("", kind=str, doc="pressure, pressure_sensor, water_level: the moving solid (a [[motion]]'s "
+                                        "solid) the probe is fixed to; its position, normal and gauge line are "
+                                        "given where that solid was built; empty: fixed in the world")
     reference: Optional[float] = spec(None, kind=float, optional=True, doc="expected value (summary, plots)")
 
 
@@ -434,6 +440,9 @@ def _check_semantics(s: Scene, c: _Checker):
             c.bad(key + ".axis", m.axis, "a non-zero vector")
         if d == 3 and m.axis is None and m.type == "sine" and m.rotation_amplitude != 0.0:
             c.fail(key + ".axis", "required in 3D with a rotation_amplitude")
+        if m.apply == "frame" and len(s.motion) > 1:
+            c.fail(key + ".apply", 'a run in a moving frame ("frame") has that one [[motion]]: the other solids '
+                                   'move with the frame')
     for i, z in enumerate(s.sponge):
         key = f"sponge[{i}]"
         box(z.lo, z.hi, key, lattice=False)
@@ -465,6 +474,12 @@ def _check_semantics(s: Scene, c: _Checker):
             if p.x is None:
                 c.fail(key + ".x", "required for a water_level probe (horizontal position)")
             vec(p.x, key + ".x", d - 1)
+        if p.frame:
+            if p.frame not in moved:
+                c.bad(key + ".frame", p.frame, "the solid of a [[motion]] (" + (", ".join(sorted(moved)) or "none moves")
+                      + ")")
+            if p.kind not in ("pressure", "pressure_sensor", "water_level"):
+                c.fail(key + ".frame", "only for pressure, pressure_sensor and water_level probes")
         if p.kind == "front" and p.wall is None:
             c.fail(key + ".wall", "required for a front probe (x of the back wall's inner face)")
     try:

@@ -48,13 +48,15 @@ class HealthCheck(backend.FieldOwner):
     (hollow None for a solid box) -- a fluid particle in outer minus hollow has crossed a wall;
     ``frame``: the index of the moving solid in ``frames`` (:class:`~.moving.MovingSolids`) whose
     region it is, tested in that solid's frame (absent or -1: fixed).  ``before``: the undo
-    buffer, holding the positions at the start of the step.  With ``frames`` the energy change
-    reported is E - E(0) - W, W the work the moving solids did on the fluid."""
+    buffer, holding the positions at the start of the step.  ``work``: objects whose
+    ``work_done()`` the energy change reported leaves out, E - E(0) - W (the moving solids', the
+    moving frame's)."""
 
-    def __init__(self, state, before, l0, solids=(), frames=None):
+    def __init__(self, state, before, l0, solids=(), frames=None, work=()):
         self.state = state
         self.before = before
         self.frames = frames
+        self.work_sources = list(work)
         self.capacity = state.capacity
         self.serial_cheap = backend.serial_cheap_loops()
         self.dim = state.dim
@@ -172,7 +174,7 @@ class HealthCheck(backend.FieldOwner):
         return float(self.energy[None]) - self.ek0 - self._work()
 
     def _work(self) -> float:
-        return self.frames.work_done() if self.frames is not None else 0.0
+        return sum(w.work_done() for w in self.work_sources)
 
     def check(self, dt: float) -> HealthReport:
         self._check()

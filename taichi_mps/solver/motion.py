@@ -65,12 +65,19 @@ class Motion:
 
     dim: int
     pivot: np.ndarray
+    apply = "walls"   # or "frame": the run is in the solid's frame (the scene's [[motion]] apply)
 
     def pose(self, t: float) -> Pose:
         raise NotImplementedError
 
     def covers(self, t: float) -> bool:
         return True
+
+    def to_built(self, x: np.ndarray, t: float) -> np.ndarray:
+        """Points ``x`` (n, dim) at time ``t`` in the frame the solid was built in:
+        c + R^T (x - c - d), the inverse of :meth:`place`."""
+        ps = self.pose(t)
+        return self.pivot + (x - self.pivot - ps.d) @ ps.R
 
     def place(self, x_ref: np.ndarray, t: float):
         """(x, u) at ``t`` of the points built at ``x_ref`` (numpy (n, dim)): the reference the

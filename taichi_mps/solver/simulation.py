@@ -28,6 +28,7 @@ from ..state import FLUID, WALL, ParticleState
 from . import memory
 from .collision import DynamicCollision
 from .reaction import Reaction
+from .frame import FrameForce
 from .health import HealthCheck, HealthReport
 from .moving import MovingSolids
 from .params import SolverParams
@@ -92,14 +93,15 @@ class Simulation:
     """
 
     def __init__(self, x, kind, params: SolverParams, domain_lo, domain_hi, v=None, capacity=None,
-                 solids=(), loads=False, moving=(), sponges=()):
+                 solids=(), loads=False, moving=(), sponges=(), frame_motion=None):
         """``solids``: wall regions (outer_lo, outer_hi, hollow_lo, hollow_hi[, moving solid])
         inside which a fluid particle has leaked through a wall; it is then removed and counted
         (a region of a moving solid, by its index in ``moving``, is tested in the solid's frame).
         ``loads``: book what the fluid exchanges with every wall and dummy particle
         (:meth:`take_impulse`).  ``moving``: (particle ids, :class:`~.motion.Motion`) of each
         solid in prescribed motion (:mod:`.moving`; needs ``loads``).  ``sponges``: wave-absorbing
-        zones (:class:`~.sponge.Sponge`'s)."""
+        zones (:class:`~.sponge.Sponge`'s).  ``frame_motion``: a :class:`~.motion.Motion` whose
+        frame the run is in, its inertial forces on the fluid (:mod:`.frame`; the walls stay)."""
         backend.current()  # init() must have run
         x = np.asarray(x, np.float64)
         if x.ndim != 2 or x.shape[1] != params.dim:
@@ -121,6 +123,8 @@ class Simulation:
         self._list_valid = False
         self.grid = NeighbourGrid(self.state, domain_lo, domain_hi, self.radius)
         self.reaction = Reaction(self.state, params) if loads else None
+        self.frame = (FrameForce(self.state, frame_motion, params.gravity, params.rho * params.l0 ** self.dim)
+                      if frame_motion is not None else None)
         self.impulse_since = 0.0  # the time the reaction's interval began
         self.impulse_total = np.zeros(self.dim)  # what all solids received, over the intervals taken
         # Room for every neighbour within the list radius at 1.5x the ideal lattice's count
@@ -144,7 +148,8 @@ class Simulation:
                 raise ValueError("moving solids need loads=True (their work is booked from the reaction)")
             self.moving = MovingSolids(self.state, moving, self.undo_buffer, self.reaction)
             self.moving.place(0.0)
-        self.health = HealthCheck(self.state, self.undo_buffer, params.l0, solids, frames=self.moving)
+        self.health = HealthCheck(self.state, self.undo_buffer, params.l0, solids, frames=self.moving,
+                                  work=[w for w in (self.moving, self.frame) if w is not None])
         self.sponge = Sponge(self.state, sponges) if sponges else None
         m = params.rho * params.l0 ** self.dim
         fluid = kinds == FLUID
@@ -164,7 +169,8 @@ class Simulation:
         nlist = NeighbourList(self.state, self.grid, self.radius, entries, self.inner_radius,
                               self.inner_radius + self.skin, inner_entries)
         ppe = PressureSystem(self.state, self.grid, nlist, p, store_weights=p.pair_weights)
-        self.workers = Workers(nlist=nlist, ppe=ppe, kernels=StepKernels(self.state, nlist, p, self.reaction),
+        self.workers = Workers(nlist=nlist, ppe=ppe, kernels=StepKernels(self.state, nlist, p, self.reaction,
+                                                                                 frame=self.frame),
                                shifting=Shifting(self.state, nlist, ppe.surface, p) if p.shifting else None,
                                collision=(DynamicCollision(self.state, nlist, p)
                                           if p.collision and p.collision_model == "dynamic" else None))
@@ -315,6 +321,8 @@ class Simulation:
         dt = self.choose_dt() if dt is None else float(dt)
         mark = self._marker(timer) or _no_mark
         term = self._marker(None) or _no_mark   # the terms: observers only, no timer
+        if self.frame is not None:
+            self.frame.set(self.time + 0.5 * dt)
         self.undo_buffer.save()
         if self.reaction is not None:
             self.reaction.commit()  # the previous step was accepted
@@ -357,6 +365,8 @@ class Simulation:
             term("shifting")
         if self.moving is not None:
             self.moving.book_work(dt)
+        if self.frame is not None:
+            self.frame.book_work(dt)
         mark("pressure_gradient")
         health = self.health.check(dt)
         removed += health.leaked
@@ -378,8 +388,9 @@ class Simulation:
         self.undo_buffer.restore()
         if self.reaction is not None:
             self.reaction.discard()
-        if self.moving is not None:
-            self.moving.undo_work()
+        for w in (self.moving, self.frame):
+            if w is not None:
+                w.undo_work()
         self.invalidate_neighbours()
         (self.time, self.steps, self.removed, self.cg_iterations_total, self.unconverged,
          self.last) = self._saved
@@ -415,6 +426,8 @@ class Simulation:
                        impulse_total=",".join(repr(float(c)) for c in self.impulse_total))
         if self.moving is not None:
             out.update(work=repr(self.moving.work_done()))
+        if self.frame is not None:
+            out.update(frame_work=repr(self.frame.work_done()))
         return out
 
     def load_state_dict(self, d: dict):
@@ -446,6 +459,8 @@ class Simulation:
                                   else np.zeros(self.dim))
         if self.moving is not None:
             self.moving.set_work(float(d.get("work", 0.0)))
+        if self.frame is not None:
+            self.frame.set_work(float(d.get("frame_work", 0.0)))
         self.last = None
         self._saved = None
         self.invalidate_neighbours()
@@ -478,8 +493,9 @@ class Simulation:
         return out
 
     def work_done(self) -> float:
-        """W: the work the moving solids have done on the fluid since the start (0: none moves)."""
-        return self.moving.work_done() if self.moving is not None else 0.0
+        """W: the work the moving solids, or the moving frame's inertial forces, have done on the
+        fluid since the start (0: none moves)."""
+        return sum(w.work_done() for w in (self.moving, self.frame) if w is not None)
 
     def _need_reaction(self):
         if self.reaction is None:
@@ -487,7 +503,7 @@ class Simulation:
 
     def release(self):
         """Free every field now (also done when the object is garbage-collected)."""
-        for obj in (self.pcg, self.coarse, self.workers, self.health, self.moving, self.undo_buffer, self.reaction,
-                    self.grid, self.state):
+        for obj in (self.pcg, self.coarse, self.workers, self.health, self.moving, self.frame, self.undo_buffer,
+                    self.reaction, self.grid, self.state):
             if obj is not None:
                 obj.release()

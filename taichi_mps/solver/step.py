@@ -30,11 +30,14 @@ from .collision import normal_impulse
 
 @ti.data_oriented
 class StepKernels(backend.FieldOwner):
-    def __init__(self, state, nb, p, reaction=None):
+    def __init__(self, state, nb, p, reaction=None, frame=None):
         """``nb`` -- the Verlet list, or the grid itself -- serves every neighbour loop;
         its radius covers every one used here.  ``reaction``: a :class:`~.reaction.Reaction`
-        to book the solids' loads in (none: not booked)."""
+        to book the solids' loads in (none: not booked).  ``frame``: a
+        :class:`~.frame.FrameForce` whose inertial forces replace gravity (the tank-fixed view)."""
         self.state = state
+        self.frame = frame
+        self.has_frame = frame is not None
         self.reaction = reaction
         self.serial_cheap = backend.serial_cheap_loops()
         self.clamp = p.clamp_negative
@@ -82,10 +85,13 @@ class StepKernels(backend.FieldOwner):
 
     @ti.kernel
     def explicit(self, dt: float):
-        """u* = u + dt (nu lap u + g); r* = r + dt u*  (viscosity over every kind: no-slip)."""
+        """u* = u + dt (nu lap u + g); r* = r + dt u*  (viscosity over every kind: no-slip); in a
+        moving frame g is the frame's body force (:mod:`.frame`)."""
         for i in range(self.capacity):
             if self.state.kind[i] == FLUID:
                 a = ti.Vector(self.gravity)
+                if ti.static(self.has_frame):
+                    a = self.frame.inertial(self.state.x[i], self.state.v[i])
                 if ti.static(self.nu > 0.0):
                     a += self.nu * operators.laplacian(self.nb, i, self.state.v, self.re_lap,
                                                        self.n0_lap, self.lam_lap, M_ALL)

@@ -1,0 +1,113 @@
+"""The tank-fixed view of a moving tank: its motion as body forces on the fluid, the tank at rest.
+
+In the frame of a solid moving by :mod:`.motion` (pivot c, displacement d(t), rotation R(t)
+about a fixed axis, angular velocity Omega = theta' k), a fluid particle at r = x - c moving at
+u (both in that frame) accelerates as
+
+    a = R^T g - R^T d'' - Omega' x r - 2 Omega x u - Omega x (Omega x r) + (pressure, viscosity)
+
+(e.g. Landau & Lifshitz, *Mechanics*, §39; Faltinsen & Timokha 2009, *Sloshing*, §2.2): gravity
+turned into the frame, the frame's acceleration, and the Euler, Coriolis and centrifugal terms.
+:meth:`FrameForce.set` evaluates d'', R, Omega and Omega' at a step's midpoint (central
+differences of the motion's own velocities); the explicit stage adds the terms to gravity.
+
+Energy: the budget keeps the world's fixed gravity in E_p, so everything else the body force
+does is work, W += dt sum_i m (R^T g - g - R^T d'' - Omega' x r - Omega x (Omega x r)) . u_i
+(the Coriolis term does none), and E - E0 - W <= 0 is the check, as with moving walls.
+"""
+import numpy as np
+import taichi as ti
+
+from .. import backend
+from ..state import FLUID
+
+_H = 1e-6   # s: the central differences' half step
+
+
+@ti.data_oriented
+class FrameForce(backend.FieldOwner):
+    def __init__(self, state, motion, gravity, mass):
+        self.state = state
+        self.motion = motion
+        self.dim = state.dim
+        self.capacity = state.capacity
+        self.g = np.asarray(gravity, np.float64)
+        self.mass = float(mass)
+        fb = self._open_fields()
+        self.accel = ti.Vector.field(self.dim, float)     # R^T g - R^T d''
+        self.omega = ti.Vector.field(3, float)
+        self.alpha = ti.Vector.field(3, float)
+        self.pivot = ti.Vector.field(self.dim, float)
+        self.g_fixed = ti.Vector.field(self.dim, float)
+        fb.place(self.accel, self.omega, self.alpha, self.pivot, self.g_fixed)
+        self.work = ti.field(float)
+        self.work_before = ti.field(float)
+        fb.place(self.work, self.work_before)
+        self._close_fields()
+        self.pivot[None] = [float(c) for c in motion.pivot]
+        self.g_fixed[None] = [float(c) for c in self.g]
+
+    def rates(self, t: float):
+        """(d'', Omega, Omega', R) of the motion at ``t`` (differences of its velocities)."""
+        lo, hi = max(t - _H, 0.0), t + _H
+        a, b = self.motion.pose(lo), self.motion.pose(hi)
+        ps = self.motion.pose(t)
+        return (b.u - a.u) / (hi - lo), ps.omega, (b.omega - a.omega) / (hi - lo), ps.R
+
+    @ti.kernel
+    def _set(self, v: ti.types.ndarray()):
+        for _ in range(1):
+            self.accel[None] = ti.Vector([v[a] for a in ti.static(range(self.dim))], dt=float)
+            self.omega[None] = ti.Vector([v[3 + a] for a in ti.static(range(3))], dt=float)
+            self.alpha[None] = ti.Vector([v[6 + a] for a in ti.static(range(3))], dt=float)
+
+    def set(self, t: float):
+        """The frame's terms at time ``t`` (the step's midpoint)."""
+        dd, om, al, R = self.rates(t)
+        v = np.zeros(9)
+        v[:self.dim] = R.T @ (self.g - dd)
+        v[3:6] = om
+        v[6:9] = al
+        self._set(v.astype(backend.np_real()))
+
+    @ti.func
+    def _cross(self, w, r):
+        out = ti.Vector.zero(float, self.dim)
+        if ti.static(self.dim == 2):
+            out = w[2] * ti.Vector([-r[1], r[0]])
+        else:
+            out = ti.Vector([w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2], w[0] * r[1] - w[1] * r[0]])
+        return out
+
+    @ti.func
+    def inertial(self, x, u):
+        """The body force per unit mass at x, u, gravity included (the module's equation)."""
+        r = x - self.pivot[None]
+        om = self.omega[None]
+        return (self.accel[None] - self._cross(self.alpha[None], r) - 2.0 * self._cross(om, u)
+                - self._cross(om, self._cross(om, r)))
+
+    @ti.kernel
+    def book_work(self, dt: float):
+        """W += dt sum_i m (f_i - g - Coriolis) . u_i over the fluid."""
+        self.work_before[None] = self.work[None]
+        ti.loop_config(serialize=True)
+        for _ in range(1):
+            w = 0.0
+            for i in range(self.capacity):
+                if self.state.kind[i] == FLUID:
+                    x, u = self.state.x[i], self.state.v[i]
+                    f = self.inertial(x, u) + 2.0 * self._cross(self.omega[None], u) - self.g_fixed[None]
+                    w += f.dot(u)
+            self.work[None] += self.mass * dt * w
+
+    @ti.kernel
+    def undo_work(self):
+        self.work[None] = self.work_before[None]
+
+    def work_done(self) -> float:
+        return float(self.work[None])
+
+    def set_work(self, w: float):
+        self.work[None] = float(w)
+        self.work_before[None] = float(w)
