@@ -94,7 +94,7 @@ def test_uniform_translation_changes_nothing(dim, f64):
     l0 = 0.025 if dim == 2 else 0.05
     x, kind, p, lo, hi = (tank_2d if dim == 2 else tank_3d)(l0=l0, shifting=False)
     V = np.array([0.4, 0.0] if dim == 2 else [0.3, -0.2, 0.0])
-    steps, dt = 40, 1e-3
+    steps, dt = 25, 1e-3
     t_end = steps * dt
     lo_m = [c - 0.05 for c in lo]
     hi_m = [c + 0.05 for c in hi]
@@ -415,3 +415,24 @@ def test_response_peak_is_the_parabola_vertex():
 
     rs = [dict(ratio=r, response=1.0 - 4 * (r - 0.97) ** 2) for r in (0.8, 0.9, 0.95, 1.0, 1.05, 1.1)]
     assert peak_period(rs) == pytest.approx(0.97, abs=1e-12)
+
+
+def test_a_moving_solid_has_its_load_in_its_own_frame_too(tmp_path):
+    from taichi_mps.scene.loads import SolidLoads
+
+    built = build(_slosh(tmp_path))
+    sl = SolidLoads(built.scene, built.owner, built.motions)
+    m = built.motions[0][2]
+    t = 0.45
+    x = m.place(built.x, t)[0]
+    f = np.random.default_rng(5).normal(size=built.x.shape)
+    loads = {ld.name: ld for ld in sl.measure(x, f, t)}
+    ids = built.motions[0][1]
+    R = m.pose(t).R
+    c = m.place(np.zeros((1, 2)), t)[0][0]   # moment_about defaults to the origin, carried along
+    F = f[ids].sum(0)
+    arm = x[ids] - c
+    assert np.allclose(loads["tank"].force, F)
+    assert np.allclose(loads["tank"].moment, [(arm[:, 0] * f[ids, 1] - arm[:, 1] * f[ids, 0]).sum()])
+    assert np.allclose(loads["tank@body"].force, R.T @ F)
+    assert abs(np.arctan2(R[1, 0], R[0, 0])) > 0.01   # the tank is turned

@@ -63,7 +63,7 @@ class Outputs:
                        "speed_scale": self.budget.speed_scale, "max_growth": None, "t_max_growth": None,
                        "max_change": None, "max_speed_ratio": None, "t_max_speed_ratio": None}
         self.table = probes_csv.ProbeTable(rundir.join("probes.csv"), [p.name for p in self.probes])
-        self.loads = SolidLoads(scene, built.owner)
+        self.loads = SolidLoads(scene, built.owner, built.motions)
         self.forces = (forces_csv.ForceTable(rundir.join("forces.csv"), self.loads.columns())
                        if self.loads else None)
         self.force_stats = {}
@@ -168,7 +168,7 @@ class Outputs:
         if self.forces is not None:
             impulse, span = sim.take_impulse()
             if span > 0.0:  # the loads of the interval that ends here (none at the start)
-                for load in self.loads.measure(snap["x"], impulse / span):
+                for load in self.loads.measure(snap["x"], impulse / span, sim.time):
                     values = list(load.force) + list(load.moment)
                     self.forces.add(sim.time, load.name, values)
                     self._track_load(load.name, sim.time, values)
@@ -204,8 +204,10 @@ class Outputs:
         """summary.json's ``forces``: per named solid its moment point, the last row and the
         largest |value| of each column with its time."""
         out = {}
-        for name, _, centre in self.loads.solids:
+        for name, _, centre, motion in self.loads.solids:
             out[name] = dict(self.force_stats.get(name, {}), moment_about=centre.tolist())
+            if motion is not None:   # its own frame's row, the moment about the same point
+                out[name + "@body"] = dict(self.force_stats.get(name + "@body", {}), moment_about=centre.tolist())
         return out
 
     def _snapshot(self, snap):

@@ -8,6 +8,9 @@ step exchanges with it).  With f_j = J_j / T, a named ``[[wall]]`` entry S gets
 
 with c_S its ``moment_about`` point (default the origin): the interval's mean load.  In 2D F is
 per metre of depth and M is the moment about the z axis, M_z = (x - c_x) F_y - (y - c_y) F_x.
+A solid in prescribed motion takes its moment about the point that moves with it (c_S given
+where it was built), in the world frame, and has a second row ``<name>@body``: the same load in
+its own frame, R^T F and R^T M with R its rotation at the row's time.
 
 The momentum balance (:class:`MomentumBalance`) checks the loads against the flow: with P the
 fluid's momentum (a removed particle keeps the momentum it had when removed), M its mass and
@@ -34,15 +37,17 @@ class Load(NamedTuple):
 class SolidLoads:
     """The named solids of a scene and the particles (indices at t = 0) that make them."""
 
-    def __init__(self, scene, owner):
+    def __init__(self, scene, owner, motions=()):
+        """``motions``: the built scene's (wall index, ids, Motion) entries (the moving solids)."""
         d = scene.particles.dim
         self.dim = d
         self.solids = []
+        self.motion = {w: m for w, _, m in (motions or ()) if m.apply == "walls"}
         for i, w in enumerate(scene.wall):
             if w.name:
                 idx = np.flatnonzero(np.asarray(owner) == i)
                 centre = np.array(w.moment_about if w.moment_about is not None else [0.0] * d, np.float64)
-                self.solids.append((w.name, idx, centre))
+                self.solids.append((w.name, idx, centre, self.motion.get(i)))
 
     def __bool__(self):
         return bool(self.solids)
@@ -56,10 +61,13 @@ class SolidLoads:
         m = ["Mx", "My", "Mz"] if self.dim == 3 else ["Mz"]
         return f + m
 
-    def measure(self, x, f) -> List[Load]:
-        """Loads of every named solid from positions ``x`` and wall forces ``f`` (capacity, dim)."""
+    def measure(self, x, f, t: float = 0.0) -> List[Load]:
+        """Loads of every named solid from positions ``x`` and wall forces ``f`` (capacity, dim)
+        at time ``t`` (the poses of the moving solids)."""
         out = []
-        for name, idx, c in self.solids:
+        for name, idx, c, motion in self.solids:
+            if motion is not None:
+                c = motion.place(c[None, :], t)[0][0]
             fj = np.asarray(f[idx], np.float64)
             arm = np.asarray(x[idx], np.float64) - c
             force = fj.sum(axis=0)
@@ -68,6 +76,9 @@ class SolidLoads:
             else:
                 moment = np.array([(arm[:, 0] * fj[:, 1] - arm[:, 1] * fj[:, 0]).sum()])
             out.append(Load(name, force, moment))
+            if motion is not None:
+                R = motion.pose(t).R
+                out.append(Load(name + "@body", R.T @ force, R.T @ moment if self.dim == 3 else moment))
         return out
 
 

@@ -83,17 +83,18 @@ def tank(l0, length=LENGTH, depth=DEPTH):
     return x, kind, len(xf)
 
 
-def measure(ratio, h_l0=H_L0, numerics=None, periods=PERIODS):
+def measure(ratio, h_l0=H_L0, numerics=None, periods=PERIODS, amplitude=AMPLITUDE):
     """One forced run at T = ratio T1: the series (t, x_c - X - L/2), its largest excursion, the
-    theory's, and the energy check."""
+    theory's, and the energy check (``amplitude`` 0: the same tank at rest, the method's own
+    still-water energy change)."""
     l0 = DEPTH / h_l0
     T1 = linear_period(LENGTH, DEPTH)
     T = ratio * T1
     x, kind, n = tank(l0)
     params = params_for(2, l0, numerics)
     ids = np.flatnonzero((kind == WALL) | (kind == DUMMY))
-    motion = SineMotion(2, [AMPLITUDE, 0.0], 0.0, [LENGTH / 2, 0.0], None, T, 0.0, T)
-    margin = 8 * l0 + AMPLITUDE
+    motion = SineMotion(2, [amplitude, 0.0], 0.0, [LENGTH / 2, 0.0], None, T, 0.0, T)
+    margin = 8 * l0 + amplitude
     sim = Simulation(x, kind, params, [-margin, -margin], [LENGTH + margin, 3 * DEPTH], loads=True,
                      moving=[(ids, motion)])
     t, d, check = [0.0], [0.0], [0.0]
@@ -113,7 +114,7 @@ def measure(ratio, h_l0=H_L0, numerics=None, periods=PERIODS):
         sim.release()
     t, d = np.asarray(t), np.asarray(d)
     d = d - d[0]   # the lattice's own centre (half a spacing off for an odd count) is the origin
-    th = theory(T, t)
+    th = theory(T, t, amplitude=amplitude)
     return dict(ratio=ratio, T=T, T1=T1, h_l0=h_l0, fluid=n, status=status, series=(t, d, th),
                 response=float(np.abs(d).max()), theory=float(np.abs(th).max()), work=work,
                 check=float(max(check)), steps=len(t) - 1)
@@ -151,11 +152,14 @@ def run(out_dir, quick=False, numerics=None, plots=True):
               ["T / T1", "T (s)", "status", "response (mm)", "theory (mm)", "ratio", "W (J/m)",
                "max (E - E0 - W) / W"], rows)
     peak = peak_period(results)
-    rep.text(f"The response peaks at T = {peak:.3f} T1 (T1 = {results[0]['T1']:.4f} s).")
+    still = measure(1.0, h_l0, numerics, amplitude=0.0)
+    rep.text(f"The response peaks at T = {peak:.3f} T1 (T1 = {results[0]['T1']:.4f} s). The same tank at rest over "
+             f"{PERIODS:g} T1: largest E - E0 = {still['check']:.3e} J/m, the method's own still-water energy change, "
+             "which the energy check's column carries too.")
     if plots:
         _plot(rep, results)
     rep.write()
-    return rep, dict(results=results, peak=peak)
+    return rep, dict(results=results, peak=peak, still=still["check"])
 
 
 def _plot(rep, results):
