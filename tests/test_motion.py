@@ -436,3 +436,12 @@ def test_a_moving_solid_has_its_load_in_its_own_frame_too(tmp_path):
     assert np.allclose(loads["tank"].moment, [(arm[:, 0] * f[ids, 1] - arm[:, 1] * f[ids, 0]).sum()])
     assert np.allclose(loads["tank@body"].force, R.T @ F)
     assert abs(np.arctan2(R[1, 0], R[0, 0])) > 0.01   # the tank is turned
+
+
+def test_adaptive_dt_sees_the_moving_walls_speed(f64):
+    """A tank started impulsively at 1 m/s: the first dt keeps the walls within C l0 a step."""
+    x, kind, p, lo, hi = tank_2d(l0=0.025, courant=0.2, dt=0.01)
+    m = SineMotion(2, [0.05, 0.0], 0.0, [0.15, 0.1], None, 2 * np.pi * 0.05, 0.0, 0.0)   # a w = 1 m/s
+    sim = Simulation(x, kind, p, [c - 0.1 for c in lo], [c + 0.1 for c in hi], loads=True,
+                     moving=[(_solid_ids(kind), m)])
+    assert sim.choose_dt() == pytest.approx(0.2 * 0.025 / 1.0, rel=1e-6)

@@ -62,6 +62,15 @@ class MovingSolids(backend.FieldOwner):
         eye = np.zeros((max(len(solids), 1), self.dim, self.dim))
         eye[:] = np.eye(self.dim)
         self.frame_R.from_numpy(eye.astype(backend.np_real()))
+        # the corners of each solid's box as built: the fastest of its particles is at one of them
+        # (u = d' + omega x r is affine in r, so |u| is largest at a vertex of the box)
+        self.corners = []
+        x_all = state.x.to_numpy()
+        for i in ids:
+            pts = x_all[i] if len(i) else np.zeros((1, self.dim))
+            lo, hi = pts.min(0), pts.max(0)
+            self.corners.append(np.array([[hi[a] if (c >> a) & 1 else lo[a] for a in range(self.dim)]
+                                          for c in range(2 ** self.dim)]))
         piv = np.zeros((max(len(solids), 1), self.dim))
         for k, m in enumerate(self.motions):
             piv[k] = m.pivot
@@ -70,6 +79,14 @@ class MovingSolids(backend.FieldOwner):
     @property
     def count(self) -> int:
         return len(self.motions)
+
+    def max_speed(self, t: float) -> float:
+        """The largest speed of a moving solid's particle at time ``t`` (host side, no launch)."""
+        best = 0.0
+        for m, corners in zip(self.motions, self.corners):
+            _, u = m.place(corners, t)
+            best = max(best, float(np.sqrt((u * u).sum(1)).max()))
+        return best
 
     @ti.kernel
     def _place(self, k: ti.i32, lo: ti.i32, hi: ti.i32, pose: ti.types.ndarray()):

@@ -270,11 +270,15 @@ class Simulation:
         """Fixed dt, or with courant > 0: min(dt, C l0/max|u|, C sqrt(l0/|g|), viscous bound).
 
         The gravity term is the usual force criterion: it bounds the first steps from rest,
-        where max|u| = 0 says nothing."""
+        where max|u| = 0 says nothing.  max|u| includes the moving solids' particles (their
+        motion's speed at the step's start: a wall started impulsively moves the fluid only
+        after the step)."""
         p = self.params
         dt = p.dt
         if p.courant > 0:
             vmax = self.kernels.max_speed()
+            if self.moving is not None:
+                vmax = max(vmax, self.moving.max_speed(self.time))
             if vmax > 0:
                 dt = min(dt, p.courant * p.l0 / vmax)
             g = math.sqrt(sum(c * c for c in p.gravity))
