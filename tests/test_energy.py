@@ -118,7 +118,7 @@ def test_energy_terms_sum_to_the_step_and_free_fall_loses_half_g2dt2(dim, precis
         for _ in range(5):
             info = sim.step()
             terms = budget.steps[sim.steps][2]
-            assert set(terms) == set(TERMS)
+            assert set(terms) == set(TERMS) - {"sponge"}   # the sponge only with zones
             assert sum(terms.values()) == pytest.approx(info.health.energy_change - e0, abs=tol * scale)
             e0 = info.health.energy_change
         assert sum(budget.totals().values()) == pytest.approx(e0, abs=tol * scale)

@@ -22,9 +22,10 @@ def test_observers_see_every_phase_in_order_and_change_nothing(f64):
         a.step()
         b.step()
     # a step's phases, each once and in order, the terms after their kernels (the default
-    # runs all five); "step" after the counters advanced
-    order = (TERMS[:2] + ("explicit",) + PHASES[2:5] + TERMS[2:] + ("pressure_gradient",))
-    assert set(order) == set(PHASES[1:-1]) | set(TERMS)
+    # runs all but the sponge, which a scene's zones add); "step" after the counters advanced
+    run = tuple(t for t in TERMS if t != "sponge")
+    order = (run[:2] + ("explicit",) + PHASES[2:5] + run[2:] + ("pressure_gradient",))
+    assert set(order) == set(PHASES[1:-1]) | set(run)
     expect = []
     for k in range(3):
         expect += [(k, ph) for ph in order]
