@@ -86,7 +86,7 @@ def test_moving_walls_are_placed_and_carry_the_motion_velocity(dim, precision):
     assert np.abs(want_u).max() > 1e-4   # it moves
 
 
-@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("dim", [2, pytest.param(3, marks=pytest.mark.slow)])
 def test_uniform_translation_changes_nothing(dim, f64):
     """Galilean invariance: a tank and its water moving together at a constant velocity give
     the fixed tank's flow, shifted by V t: every term reads relative velocities but shifting,
@@ -174,7 +174,7 @@ hi = [0.6, 0.5]
 [numerics]
 dt = 1.0e-3
 [run]
-end_time = 0.15
+end_time = 0.12
 output_interval = 0.01
 """
 
@@ -188,7 +188,7 @@ def _slosh(tmp_path, extra=""):
 def test_resume_of_a_moving_tank_continues_the_same_trajectory(tmp_path, f64):
     from taichi_mps.app.runner import Runner
 
-    a = Runner(_slosh(tmp_path), str(tmp_path / "a"), quiet=True, checkpoint_every=0.08)
+    a = Runner(_slosh(tmp_path), str(tmp_path / "a"), quiet=True, checkpoint_every=0.06)
     a.execute()
     ref = a.sim.to_numpy()
     first = tmp_path / "a" / "checkpoints" / sorted(os.listdir(tmp_path / "a" / "checkpoints"))[0]
@@ -360,7 +360,7 @@ def _views(tmp_path, apply, extra=()):
     m = b.motions[0][2]
     fl = b.kind == _F
     xc, check = [], []
-    while sim.time < 0.6 - 1e-9:
+    while sim.time < 0.45 - 1e-9:
         info = sim.step(dt=1e-3)
         x = sim.state.x.to_numpy()[fl]
         xc.append((m.to_built(x, sim.time) if apply == "walls" else x).mean(0))

@@ -68,7 +68,9 @@ class Outputs:
                        if self.loads else None)
         self.force_stats = {}
         # the fluid's momentum against gravity and every solid's impulse (runs that book loads)
-        self.balance = MomentumBalance(scene, built.x, built.kind, built.v) if self.loads else None
+        # (not in a moving frame: its inertial forces' impulse is no solid's, the balance would not close)
+        self.balance = (MomentumBalance(scene, built.x, built.kind, built.v)
+                        if self.loads and built.frame_motion() is None else None)
         self.volumes = displaced_volumes(scene, built.volumes)
         self.momentum = None
         self.last_checkpoint = None   # the newest checkpoint written (or resumed from)
@@ -173,7 +175,8 @@ class Outputs:
                     self.forces.add(sim.time, load.name, values)
                     self._track_load(load.name, sim.time, values)
                 self.forces.flush()
-                self._track_momentum(self.balance.measure(snap, sim.time, sim.impulse_total), sim.time)
+                if self.balance is not None:
+                    self._track_momentum(self.balance.measure(snap, sim.time, sim.impulse_total), sim.time)
 
     def _track(self, diag, t):
         e = self.energy
