@@ -20,12 +20,13 @@ import taichi as ti
 
 from .. import backend
 from ..state import FLUID
+from .work import WorkBook
 
 _H = 1e-6   # s: the central differences' half step
 
 
 @ti.data_oriented
-class FrameForce(backend.FieldOwner):
+class FrameForce(backend.FieldOwner, WorkBook):
     def __init__(self, state, motion, gravity, mass):
         self.state = state
         self.motion = motion
@@ -40,9 +41,7 @@ class FrameForce(backend.FieldOwner):
         self.pivot = ti.Vector.field(self.dim, float)
         self.g_fixed = ti.Vector.field(self.dim, float)
         fb.place(self.accel, self.omega, self.alpha, self.pivot, self.g_fixed)
-        self.work = ti.field(float)
-        self.work_before = ti.field(float)
-        fb.place(self.work, self.work_before)
+        self._place_work(fb)
         self._close_fields()
         self.pivot[None] = [float(c) for c in motion.pivot]
         self.g_fixed[None] = [float(c) for c in self.g]
@@ -101,13 +100,3 @@ class FrameForce(backend.FieldOwner):
                     w += f.dot(u)
             self.work[None] += self.mass * dt * w
 
-    @ti.kernel
-    def undo_work(self):
-        self.work[None] = self.work_before[None]
-
-    def work_done(self) -> float:
-        return float(self.work[None])
-
-    def set_work(self, w: float):
-        self.work[None] = float(w)
-        self.work_before[None] = float(w)

@@ -23,10 +23,11 @@ import numpy as np
 import taichi as ti
 
 from .. import backend
+from .work import WorkBook
 
 
 @ti.data_oriented
-class MovingSolids(backend.FieldOwner):
+class MovingSolids(backend.FieldOwner, WorkBook):
     """``solids``: list of (particle ids (numpy), :class:`~.motion.Motion`) in the state's
     numbering; ``before``: the undo buffer (the step's start positions); ``reaction``: the
     step's impulses."""
@@ -50,9 +51,7 @@ class MovingSolids(backend.FieldOwner):
         self.frame_R = ti.Matrix.field(self.dim, self.dim, float)
         self.pivot = ti.Vector.field(self.dim, float)
         fb.dense(ti.i, max(len(solids), 1)).place(self.frame_d, self.frame_R, self.pivot)
-        self.work = ti.field(float)
-        self.work_before = ti.field(float)
-        fb.place(self.work, self.work_before)
+        self._place_work(fb)
         self._close_fields()
         if self.offsets[-1]:
             all_ids = np.concatenate(ids)
@@ -136,18 +135,6 @@ class MovingSolids(backend.FieldOwner):
                 j = self.ids[s]
                 w -= self.reaction.step[j].dot(self.state.x[j] - self.before.x[j])
             self.work[None] += w / dt
-
-    @ti.kernel
-    def undo_work(self):
-        self.work[None] = self.work_before[None]
-
-    def work_done(self) -> float:
-        """W: the work the moving solids have done on the fluid since the start (J; per metre in 2D)."""
-        return float(self.work[None])
-
-    def set_work(self, w: float):
-        self.work[None] = float(w)
-        self.work_before[None] = float(w)
 
     @ti.func
     def to_frame(self, k, x):
