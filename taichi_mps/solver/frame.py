@@ -86,17 +86,14 @@ class FrameForce(backend.FieldOwner, WorkBook):
         return (self.accel[None] - self._cross(self.alpha[None], r) - 2.0 * self._cross(om, u)
                 - self._cross(om, self._cross(om, r)))
 
-    @ti.kernel
-    def book_work(self, dt: float):
-        """W += dt sum_i m (f_i - g - Coriolis) . u_i over the fluid."""
-        self.work_before[None] = self.work[None]
-        ti.loop_config(serialize=True)
-        for _ in range(1):
-            w = 0.0
-            for i in range(self.capacity):
-                if self.state.kind[i] == FLUID:
-                    x, u = self.state.x[i], self.state.v[i]
-                    f = self.inertial(x, u) + 2.0 * self._cross(self.omega[None], u) - self.g_fixed[None]
-                    w += f.dot(u)
-            self.work[None] += self.mass * dt * w
+    @ti.func
+    def _step_work(self, dt):
+        """dt sum_i m (f_i - g - Coriolis) . u_i over the fluid."""
+        w = 0.0
+        for i in range(self.capacity):
+            if self.state.kind[i] == FLUID:
+                x, u = self.state.x[i], self.state.v[i]
+                f = self.inertial(x, u) + 2.0 * self._cross(self.omega[None], u) - self.g_fixed[None]
+                w += f.dot(u)
+        return self.mass * dt * w
 

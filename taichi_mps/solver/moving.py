@@ -124,17 +124,14 @@ class MovingSolids(backend.FieldOwner, WorkBook):
             pose[15:18] = ps.omega
             self._place(k, self.offsets[k], self.offsets[k + 1], pose.astype(backend.np_real()))
 
-    @ti.kernel
-    def book_work(self, dt: float):
-        """W += -sum_j (J_j / dt) . (x_j - x_j at the step's start), over the moving particles."""
-        self.work_before[None] = self.work[None]
-        ti.loop_config(serialize=True)
-        for _ in range(1):
-            w = 0.0
-            for s in range(self.offsets[-1]):
-                j = self.ids[s]
-                w -= self.reaction.step[j].dot(self.state.x[j] - self.before.x[j])
-            self.work[None] += w / dt
+    @ti.func
+    def _step_work(self, dt):
+        """-sum_j (J_j / dt) . (x_j - x_j at the step's start), over the moving particles."""
+        w = 0.0
+        for s in range(self.offsets[-1]):
+            j = self.ids[s]
+            w -= self.reaction.step[j].dot(self.state.x[j] - self.before.x[j])
+        return w / dt
 
     @ti.func
     def to_frame(self, k, x):
