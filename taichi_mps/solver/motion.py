@@ -12,8 +12,7 @@ the same functions as the positions, so a wall carries the velocity its position
 
 * :class:`SineMotion`: ``d = r(t) a sin(w t + phi)``, ``theta = r(t) theta_a sin(w t + phi)``,
   ``w = 2 pi / T``, with the ramp ``r(t) = (1 - cos(pi t / t_r)) / 2`` for ``t < t_r``, 1 after
-  (Hann: r, r' continuous; DualSPHysics' ``mvrectsinu``/``mvrotsinu`` are the same motion with
-  a linear ramp);
+  (a Hann window: r and r' continuous, so the solid starts from rest without a jump in velocity);
 * the piston and flap wave makers (:func:`wave_maker`): a :class:`SineMotion` whose stroke gives
   a target wave height by Biesel's linear wave-maker theory (Biesel & Suquet 1951; Dean &
   Dalrymple 1991, *Water wave mechanics for engineers and scientists*, §6.3): with k from the
