@@ -5,11 +5,10 @@ its far end ``end``, each step multiplies a fluid particle's velocity by
 
     exp(-sigma(s) dt),   sigma(s) = rate s^2,   s = clamp((x_axis - start) / (end - start), 0, 1),
 
-the quadratic ramp of the absorbing layers of Israeli & Orszag (1981, J. Comput. Phys. 41) as
-particle codes use it (DualSPHysics' damping zones; Altomare et al. 2017, Coast. Eng. 127,
-§2.3): a wave entering the zone meets a resistance that grows smoothly, so little of it is
-reflected from the zone's start, and it is spent before the far wall.  Applied after the
-pressure correction; positions are untouched.  The zone only removes kinetic energy: the energy
+a sponge layer (Israeli & Orszag 1981, J. Comput. Phys. 41) with a quadratic ramp, as the damping
+zones of particle codes use it (Altomare et al. 2017, Coast. Eng. 127): a wave entering the zone
+meets a resistance that grows smoothly, so little of it is reflected from the zone's start, and
+it is spent before the far wall.  Applied after the pressure correction; positions are untouched.  The zone only removes kinetic energy: the energy
 check E - E0 - W <= 0 holds with it.
 """
 import taichi as ti
