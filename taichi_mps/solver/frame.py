@@ -6,7 +6,7 @@ u (both in that frame) accelerates as
 
     a = R^T g - R^T d'' - Omega' x r - 2 Omega x u - Omega x (Omega x r) + (pressure, viscosity)
 
-(e.g. Landau & Lifshitz, *Mechanics*, §39; Faltinsen & Timokha 2009, *Sloshing*, §2.2): gravity
+(e.g. Landau & Lifshitz, *Mechanics*, §39; Faltinsen & Timokha 2009, *Sloshing*): gravity
 turned into the frame, the frame's acceleration, and the Euler, Coriolis and centrifugal terms.
 :meth:`FrameForce.set` evaluates d'', R, Omega and Omega' at a step's midpoint (central
 differences of the motion's own velocities); the explicit stage adds the terms to gravity.

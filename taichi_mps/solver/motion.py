@@ -15,7 +15,7 @@ the same functions as the positions, so a wall carries the velocity its position
   (a Hann window: r and r' continuous, so the solid starts from rest without a jump in velocity);
 * the piston and flap wave makers (:func:`wave_maker`): a :class:`SineMotion` whose stroke gives
   a target wave height by Biesel's linear wave-maker theory (Biesel & Suquet 1951; Dean &
-  Dalrymple 1991, *Water wave mechanics for engineers and scientists*, §6.3): with k from the
+  Dalrymple 1991, *Water wave mechanics for engineers and scientists*, ch. 6): with k from the
   dispersion relation w^2 = g k tanh(k h), the wave height over the stroke S is
 
       piston:  H / S = 2 (cosh 2kh - 1) / (sinh 2kh + 2kh),

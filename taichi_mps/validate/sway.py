@@ -2,7 +2,7 @@
 
 A tank of length L with still depth h moves as X(t) = r(t) a sin(w t) (the ramp r of
 :class:`~taichi_mps.solver.motion.SineMotion`, one forcing period long).  In the tank's frame
-linear potential theory (Faltinsen & Timokha 2009, *Sloshing*, §5.4; Ibrahim 2005, §1) writes
+linear potential theory (Faltinsen & Timokha 2009, *Sloshing*; Ibrahim 2005, *Liquid sloshing dynamics*) writes
 the surface as eta = sum_n beta_n(t) cos(k_n s), s = x - X the distance from the left wall,
 k_n = n pi / L, with every odd mode driven by the tank's acceleration:
 
