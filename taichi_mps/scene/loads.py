@@ -42,12 +42,12 @@ class SolidLoads:
         d = scene.particles.dim
         self.dim = d
         self.solids = []
-        self.motion = {w: m for w, _, m in (motions or ()) if m.apply == "walls"}
+        moving = {w: m for w, _, m in (motions or ()) if m.apply == "walls"}
         for i, w in enumerate(scene.wall):
             if w.name:
                 idx = np.flatnonzero(np.asarray(owner) == i)
                 centre = np.array(w.moment_about if w.moment_about is not None else [0.0] * d, np.float64)
-                self.solids.append((w.name, idx, centre, self.motion.get(i)))
+                self.solids.append((w.name, idx, centre, moving.get(i)))
 
     def __bool__(self):
         return bool(self.solids)

@@ -6,7 +6,7 @@ import os
 import numpy as np
 
 from ..errors import SceneError
-from ..solver.motion import SineMotion, TableMotion, wave_maker
+from ..solver.motion import SineMotion, TableMotion, box_corners, wave_maker
 
 # poses sampled per period (sine) or per table interval, and at most, for the domain check
 SAMPLES_PER_PERIOD = 64
@@ -69,16 +69,15 @@ def build_motions(scene, x, owner):
         pivot = (np.asarray(m.pivot, np.float64) if m.pivot is not None
                  else 0.5 * (pts.min(0) + pts.max(0)))
         axis = m.axis if m.axis is not None else ([0.0, 1.0, 0.0] if m.type == "flap" else [0.0, 0.0, 1.0])
+        if m.type != "table":   # periodic: the domain check samples each period
+            times = np.linspace(0.0, scene.run.end_time,
+                                int(min(MAX_SAMPLES, SAMPLES_PER_PERIOD * scene.run.end_time / m.period + 2)))
         if m.type in ("piston", "flap"):
             g = float(np.linalg.norm(scene.physics.gravity)) or 9.81
             motion = wave_maker(m.type, d, m.wave_height, m.period, m.depth, m.ramp, pivot, axis, g)
-            times = np.linspace(0.0, scene.run.end_time,
-                                int(min(MAX_SAMPLES, SAMPLES_PER_PERIOD * scene.run.end_time / m.period + 2)))
         elif m.type == "sine":
             amp = m.amplitude if m.amplitude is not None else [0.0] * d
             motion = SineMotion(d, amp, m.rotation_amplitude, pivot, axis, m.period, m.phase, m.ramp)
-            times = np.linspace(0.0, scene.run.end_time,
-                                int(min(MAX_SAMPLES, SAMPLES_PER_PERIOD * scene.run.end_time / m.period + 2)))
         else:
             path = m.file if os.path.isabs(m.file) else os.path.join(os.path.dirname(scene.source_path) or ".", m.file)
             t, disp, angle = read_table(path, d, f"{where}.file")
@@ -102,9 +101,7 @@ def build_motions(scene, x, owner):
 def _check_swept(scene, motion, pts, times, where):
     """Refuse a motion that takes any of the solid's particles out of the domain: the corners of
     their bounding box at sampled poses (the rotated box holds the rotated particles)."""
-    d = scene.particles.dim
-    lo, hi = pts.min(0), pts.max(0)
-    corners = np.array([[hi[a] if (c >> a) & 1 else lo[a] for a in range(d)] for c in range(2 ** d)])
+    corners = box_corners(pts)
     dlo, dhi = np.asarray(scene.domain.lo), np.asarray(scene.domain.hi)
     l0 = scene.particles.l0
     for t in times:

@@ -20,9 +20,8 @@ import taichi as ti
 
 from .. import backend
 from ..state import FLUID
+from .moving import omega_cross
 from .work import WorkBook
-
-_H = 1e-6   # s: the central differences' half step
 
 
 @ti.data_oriented
@@ -47,11 +46,10 @@ class FrameForce(backend.FieldOwner, WorkBook):
         self.g_fixed[None] = [float(c) for c in self.g]
 
     def rates(self, t: float):
-        """(d'', Omega, Omega', R) of the motion at ``t`` (differences of its velocities)."""
-        lo, hi = max(t - _H, 0.0), t + _H
-        a, b = self.motion.pose(lo), self.motion.pose(hi)
+        """(d'', Omega, Omega', R) of the motion at ``t``."""
+        dd, al = self.motion.acceleration(t)
         ps = self.motion.pose(t)
-        return (b.u - a.u) / (hi - lo), ps.omega, (b.omega - a.omega) / (hi - lo), ps.R
+        return dd, ps.omega, al, ps.R
 
     @ti.kernel
     def _set(self, v: ti.types.ndarray()):
@@ -70,21 +68,12 @@ class FrameForce(backend.FieldOwner, WorkBook):
         self._set(v.astype(backend.np_real()))
 
     @ti.func
-    def _cross(self, w, r):
-        out = ti.Vector.zero(float, self.dim)
-        if ti.static(self.dim == 2):
-            out = w[2] * ti.Vector([-r[1], r[0]])
-        else:
-            out = ti.Vector([w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2], w[0] * r[1] - w[1] * r[0]])
-        return out
-
-    @ti.func
     def inertial(self, x, u):
         """The body force per unit mass at x, u, gravity included (the module's equation)."""
         r = x - self.pivot[None]
         om = self.omega[None]
-        return (self.accel[None] - self._cross(self.alpha[None], r) - 2.0 * self._cross(om, u)
-                - self._cross(om, self._cross(om, r)))
+        return (self.accel[None] - omega_cross(self.alpha[None], r) - 2.0 * omega_cross(om, u)
+                - omega_cross(om, omega_cross(om, r)))
 
     @ti.func
     def _step_work(self, dt):
@@ -93,7 +82,7 @@ class FrameForce(backend.FieldOwner, WorkBook):
         for i in range(self.capacity):
             if self.state.kind[i] == FLUID:
                 x, u = self.state.x[i], self.state.v[i]
-                f = self.inertial(x, u) + 2.0 * self._cross(self.omega[None], u) - self.g_fixed[None]
+                f = self.inertial(x, u) + 2.0 * omega_cross(self.omega[None], u) - self.g_fixed[None]
                 w += f.dot(u)
         return self.mass * dt * w
 

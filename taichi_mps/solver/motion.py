@@ -44,6 +44,14 @@ class Pose:
     omega: np.ndarray
 
 
+def box_corners(pts: np.ndarray) -> np.ndarray:
+    """The 2^d corners of the bounding box of ``pts`` (n, d): a rigid motion's extremes over the
+    points (their positions, and |u| = |d' + omega x r|, convex in r) are at these."""
+    lo, hi = pts.min(0), pts.max(0)
+    d = pts.shape[1]
+    return np.array([[hi[a] if (c >> a) & 1 else lo[a] for a in range(d)] for c in range(2 ** d)])
+
+
 def rotation(dim: int, axis, theta: float) -> np.ndarray:
     """The rotation by ``theta`` (rad) about the unit ``axis`` (3D, Rodrigues) or in the plane (2D)."""
     c, s = math.cos(theta), math.sin(theta)
@@ -71,6 +79,13 @@ class Motion:
 
     def covers(self, t: float) -> bool:
         return True
+
+    def acceleration(self, t: float, h: float = 1e-6):
+        """(d'', Omega') at ``t``: central differences, half step ``h``, of the pose's own rates
+        (one-sided at t = 0, where a motion starts)."""
+        lo, hi = max(t - h, 0.0), t + h
+        a, b = self.pose(lo), self.pose(hi)
+        return (b.u - a.u) / (hi - lo), (b.omega - a.omega) / (hi - lo)
 
     def to_built(self, x: np.ndarray, t: float) -> np.ndarray:
         """Points ``x`` (n, dim) at time ``t`` in the frame the solid was built in:

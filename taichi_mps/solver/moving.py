@@ -23,7 +23,19 @@ import numpy as np
 import taichi as ti
 
 from .. import backend
+from .motion import box_corners
 from .work import WorkBook
+
+
+@ti.func
+def omega_cross(w, r):
+    """w x r for the angular velocity w (3) and r of the state's dimension (2D: w_z (-r_y, r_x))."""
+    out = ti.Vector.zero(float, r.n)
+    if ti.static(r.n == 2):
+        out = w[2] * ti.Vector([-r[1], r[0]])
+    else:
+        out = ti.Vector([w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2], w[0] * r[1] - w[1] * r[0]])
+    return out
 
 
 @ti.data_oriented
@@ -40,12 +52,11 @@ class MovingSolids(backend.FieldOwner, WorkBook):
         self.motions = [m for _, m in solids]
         ids = [np.asarray(i, np.int64) for i, _ in solids]
         self.offsets = np.cumsum([0] + [len(i) for i in ids]).tolist()
-        self.total = max(self.offsets[-1], 1)
         self.serial_cheap = backend.serial_cheap_loops()
         fb = self._open_fields()
         self.ids = ti.field(ti.i32)
         self.x_ref = ti.Vector.field(self.dim, float)
-        fb.dense(ti.i, self.total).place(self.ids, self.x_ref)
+        fb.dense(ti.i, max(self.offsets[-1], 1)).place(self.ids, self.x_ref)
         # the solids' current frames (pivot displacement and rotation), for the leak check
         self.frame_d = ti.Vector.field(self.dim, float)
         self.frame_R = ti.Matrix.field(self.dim, self.dim, float)
@@ -53,31 +64,20 @@ class MovingSolids(backend.FieldOwner, WorkBook):
         fb.dense(ti.i, max(len(solids), 1)).place(self.frame_d, self.frame_R, self.pivot)
         self._place_work(fb)
         self._close_fields()
+        x_built = state.x.to_numpy()
         if self.offsets[-1]:
             all_ids = np.concatenate(ids)
             self.ids.from_numpy(all_ids.astype(np.int32))
-            x = state.x.to_numpy()
-            self.x_ref.from_numpy(x[all_ids].astype(backend.np_real()))
+            self.x_ref.from_numpy(x_built[all_ids].astype(backend.np_real()))
         eye = np.zeros((max(len(solids), 1), self.dim, self.dim))
         eye[:] = np.eye(self.dim)
         self.frame_R.from_numpy(eye.astype(backend.np_real()))
-        # the corners of each solid's box as built: the fastest of its particles is at one of them
-        # (u = d' + omega x r is affine in r, so |u| is largest at a vertex of the box)
-        self.corners = []
-        x_all = state.x.to_numpy()
-        for i in ids:
-            pts = x_all[i] if len(i) else np.zeros((1, self.dim))
-            lo, hi = pts.min(0), pts.max(0)
-            self.corners.append(np.array([[hi[a] if (c >> a) & 1 else lo[a] for a in range(self.dim)]
-                                          for c in range(2 ** self.dim)]))
+        # each solid's box as built: its fastest particle is at one of the corners
+        self.corners = [box_corners(x_built[i] if len(i) else np.zeros((1, self.dim))) for i in ids]
         piv = np.zeros((max(len(solids), 1), self.dim))
         for k, m in enumerate(self.motions):
             piv[k] = m.pivot
         self.pivot.from_numpy(piv.astype(backend.np_real()))
-
-    @property
-    def count(self) -> int:
-        return len(self.motions)
 
     def max_speed(self, t: float) -> float:
         """The largest speed of a moving solid's particle at time ``t`` (host side, no launch)."""
@@ -104,12 +104,7 @@ class MovingSolids(backend.FieldOwner, WorkBook):
             j = self.ids[s]
             rel = RR @ (self.x_ref[s] - c)
             self.state.x[j] = c + dd + rel
-            if ti.static(dim == 2):
-                self.state.v[j] = uu + om[2] * ti.Vector([-rel[1], rel[0]])
-            else:
-                self.state.v[j] = uu + ti.Vector([om[1] * rel[2] - om[2] * rel[1],
-                                                  om[2] * rel[0] - om[0] * rel[2],
-                                                  om[0] * rel[1] - om[1] * rel[0]])
+            self.state.v[j] = uu + omega_cross(om, rel)
 
     def place(self, t: float):
         """Every moving solid at its pose at time ``t``."""

@@ -51,13 +51,9 @@ def theory(T, t, length=LENGTH, depth=DEPTH, amplitude=AMPLITUDE, g=G):
     sig2 = g * k * np.tanh(k * depth)
     coef = 4 * length / (n * math.pi) ** 2 * k * np.tanh(k * depth)
 
-    def acc(tt):   # X'' by central differences of the motion's own velocity
-        h = 1e-6
-        return (motion.pose(tt + h).u[0] - motion.pose(max(tt - h, 0.0)).u[0]) / (tt + h - max(tt - h, 0.0))
-
     def rhs(tt, y):
         b, db = y
-        return np.array([db, coef * acc(tt) - sig2 * b])
+        return np.array([db, coef * motion.acceleration(tt)[0][0] - sig2 * b])
 
     h = linear_period(length, depth, g) / 400
     steps = int(math.ceil(t[-1] / h))
