@@ -152,11 +152,6 @@ def test_neighbour_list_matches_brute_force(dim, f64):
         assert col.lists() == brute(x, kind, re, mask)
         col.collect(0.6 * re, mask)  # a smaller radius filters the list
         assert col.lists() == brute(x, kind, 0.6 * re, mask)
-    # fluid and wall entries come first in each particle's row
-    ns, st, nbr = nl.n_solve.to_numpy(), nl.start.to_numpy(), nl.nbr.to_numpy()
-    for i in range(0, n, 37):
-        row = kind[nbr[st[i]:st[i + 1]]]
-        assert np.all(row[: ns[i]] != DUMMY) and np.all(row[ns[i]:] == DUMMY)
 
 
 @pytest.mark.parametrize("dim", [2, 3])

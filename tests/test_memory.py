@@ -12,6 +12,7 @@ import taichi as ti
 
 from helpers import ROOT, make_sim, tank_2d, tank_3d
 from taichi_mps.solver import memory
+from taichi_mps.state import FLUID, WALL
 
 
 def _allocated(sim):
@@ -40,8 +41,9 @@ def test_the_model_counts_the_fields_a_simulation_allocates(dim, pre, precision)
     try:
         got = _allocated(sim)
         n = sim.state.capacity
+        unknowns = int(np.isin(case[1], (FLUID, WALL)).sum())
         est = memory.field_bytes(n, dim, case[2], precision, int(sim.grid.ncell_total[None]),
-                                 sim.pcg.preconditioner)
+                                 sim.pcg.preconditioner, unknowns=unknowns)
         assert sim.pcg.preconditioner == pre
         assert est == pytest.approx(got, rel=0.03), (est, got)
     finally:

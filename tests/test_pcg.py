@@ -362,3 +362,51 @@ def test_extrapolated_surface_value_follows_the_last_pressure_gradient(dim, f64)
     for s, ps in got.items():
         np.testing.assert_allclose(ps[away], min(s, 1.0) * still, rtol=1e-9, atol=1e-9 * still)
         assert np.all(ps >= 0) and np.all(ps <= still * (1 + 1e-12))
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_pair_store_holds_the_assembled_matrix(dim, f64):
+    """The PPE's pair store (row starts, columns, weights) is the off-diagonal part of the
+    matrix assembled from first principles: the unknown pairs within re_lap, no other."""
+    case = tank_2d(l0=0.05, source="pnd") if dim == 2 else tank_3d(l0=0.06, width=0.24, depth=0.24, source="pnd")
+    x, kind, p, lo, hi = case
+    rng = np.random.default_rng(9)
+    x = x.copy()
+    x[kind == FLUID] += rng.uniform(-0.1, 0.1, (int((kind == FLUID).sum()), dim)) * p.l0
+    sim = Simulation(x, kind, p.with_(surface_cone=False), lo, hi)
+    sim.rebuild_neighbours()
+    sim.kernels.number_density()
+    need = sim.ppe.mark_rows(1e-3)
+    A, active, _ = assemble(x, kind, p, 1e-3)
+    idx = np.flatnonzero(active)
+    ppe = sim.ppe
+    start, col, w = ppe.pstart.to_numpy(), ppe.pcol.to_numpy(), ppe.w_pair.to_numpy()
+    assert need == start[-1] == np.count_nonzero(A - np.diag(np.diag(A)))
+    got = np.zeros_like(A)
+    pos = {int(i): k for k, i in enumerate(idx)}
+    for k, i in enumerate(idx):
+        cols = col[start[i]:start[i + 1]]
+        assert len(set(cols.tolist())) == len(cols)
+        for j, wj in zip(cols, w[start[i]:start[i + 1]]):
+            got[k, pos[int(j)]] = -ppe.lap_coef * wj
+    assert np.allclose(got, A - np.diag(np.diag(A)), rtol=1e-12, atol=0)
+    assert np.all(np.diff(start)[~active] == 0)
+
+
+def test_pair_store_grows_when_short(f64, monkeypatch):
+    """A pair store too small for the rows is grown in the step (with a warning), and the
+    step is the one a large enough store gives, bit for bit."""
+    from taichi_mps.solver import memory
+
+    p, x, kind, lo, hi = _tank()
+    ref = Simulation(x, kind, p, lo, hi)
+    monkeypatch.setattr(memory, "pair_entries", lambda *a: 16)
+    sim = Simulation(x, kind, p, lo, hi)
+    assert sim.ppe.max_pairs == 16
+    with pytest.warns(UserWarning, match="PPE pair store grown"):
+        info = sim.step(1e-3)
+    assert info.solve.converged and sim.ppe.max_pairs > 16
+    ref.step(1e-3)
+    a, b = ref.to_numpy(), sim.to_numpy()
+    for key in ("x", "v", "p"):
+        assert np.array_equal(a[key], b[key]), key

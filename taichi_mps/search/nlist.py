@@ -12,8 +12,7 @@ Tildesley, Computer Simulation of Liquids, §5.3).  It saves scanning the 3^d ce
 the CG iterations, and the rebuild itself on most steps.
 
 Entries are stored in the grid's visiting order (cells in a fixed order, ids sorted within
-each cell); the PPE then moves each row's matvec entries to its front by deterministic
-swaps, so sums over the list are reproducible run after run.  The capacity is fixed; ``build``
+each cell), so sums over the list are reproducible run after run.  The capacity is fixed; ``build``
 returns the number of entries needed and the owner grows the list when it overflows.
 
 With ``inner_radius`` the list also keeps, in a second section, the pairs within
@@ -25,7 +24,7 @@ import taichi as ti
 
 from .. import backend
 from .scan import BLOCK, exclusive_scan
-from ..state import M_ALL, M_DUMMY, M_SOLVE, REMOVED
+from ..state import M_ALL, REMOVED
 
 
 @ti.data_oriented
@@ -48,8 +47,7 @@ class NeighbourList(backend.FieldOwner):
         self.max_inner = int(max_inner) if inner_radius > 0.0 else 0
         fb = self._open_fields()
         self.count = ti.field(ti.i32)
-        self.n_solve = ti.field(ti.i32)
-        fb.dense(ti.i, self.capacity).place(self.count, self.n_solve)
+        fb.dense(ti.i, self.capacity).place(self.count)
         self.start = ti.field(ti.i32)
         fb.dense(ti.i, self.capacity + 1).place(self.start)
         self.block_sum = ti.field(ti.i32)
@@ -115,7 +113,6 @@ class NeighbourList(backend.FieldOwner):
         exclusive_scan(self.count, self.start, self.block_sum, self.capacity)
         if ti.static(self.max_inner):
             exclusive_scan(self.icount, self.istart, self.block_sum, self.capacity)
-        # fluid and wall neighbours first, then dummies: the PPE reads only the first part
         for i in range(self.capacity):
             self.x_ref[i] = self.state.x[i]
             fits = self.start[self.capacity] <= self.max_entries
@@ -127,10 +124,7 @@ class NeighbourList(backend.FieldOwner):
                 if ti.static(self.max_inner):
                     m0 = self.istart[i]
                 acc = ti.Struct(k=self.start[i], m=m0)
-                self.grid.for_each_neighbour(i, self.state.x[i], self.radius, M_SOLVE,
-                                             ti.static(self._fill_body()), acc)
-                self.n_solve[i] = acc.k - self.start[i]
-                self.grid.for_each_neighbour(i, self.state.x[i], self.radius, M_DUMMY,
+                self.grid.for_each_neighbour(i, self.state.x[i], self.radius, M_ALL,
                                              ti.static(self._fill_body()), acc)
         if ti.static(self.max_inner):
             self.inner_need[None] = self.istart[self.capacity]
@@ -181,7 +175,3 @@ class NeighbourList(backend.FieldOwner):
         """(first, end) of particle i's entries, for loops that keep per-entry data."""
         return self.start[i], self.start[i + 1]
 
-    @ti.func
-    def solve_entries(self, i):
-        """(first, end) of the fluid and wall entries of particle i (they come first)."""
-        return self.start[i], self.start[i] + self.n_solve[i]

@@ -10,10 +10,13 @@ BLOCK = 256
 
 
 @ti.func
-def exclusive_scan(counts: ti.template(), starts: ti.template(), block_sum: ti.template(), n):
+def exclusive_scan(counts: ti.template(), starts: ti.template(), block_sum: ti.template(), n,
+                   serial: ti.template() = False):
     """starts[k] = sum(counts[:k]) for k <= n; must be called at the top level of a kernel
-    (it issues three offloaded loops).  ``block_sum`` needs ceil(n/BLOCK) entries."""
+    (it issues three offloaded loops).  ``block_sum`` needs ceil(n/BLOCK) entries.  With
+    ``serial`` every loop runs serially (the CPU: a task dispatch costs more than the sums)."""
     nb = (n + BLOCK - 1) // BLOCK
+    ti.loop_config(serialize=serial)
     for b in range(nb):
         s = 0
         for c in range(b * BLOCK, ti.min((b + 1) * BLOCK, n)):
@@ -24,6 +27,7 @@ def exclusive_scan(counts: ti.template(), starts: ti.template(), block_sum: ti.t
     for b in range(nb):
         if b > 0:
             block_sum[b] += block_sum[b - 1]
+    ti.loop_config(serialize=serial)
     for c in range(n):
         b = c // BLOCK
         if b > 0:

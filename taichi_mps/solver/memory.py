@@ -7,10 +7,12 @@ neighbour-list and coarse-band capacities from here), field by field:
   vectors, the PCG vectors, the undo copy, shifting and collision -- ``a_d`` reals and
   ``PER_PARTICLE_INTS`` bytes of integers (``a_2 = 29``, ``a_3 = 39``: counted from the
   fields a 2D and a 3D dam break allocate, f64 and f32, ``tests/test_memory.py``);
-* per neighbour-list entry: the neighbour index (i32) and, with ``numerics.pair_weights``,
-  the stored PPE weight (a real); the list holds ``reserve x`` the ideal lattice's count;
-  its inner section (the smaller radii plus the skin) an index per entry, with the same
-  reserve, and a count and a start per particle;
+* per neighbour-list entry: the neighbour index (i32); the list holds ``reserve x`` the ideal
+  lattice's count; its inner section (the smaller radii plus the skin) an index per entry,
+  with the same reserve, and a count and a start per particle;
+* with ``numerics.pair_weights``, the PPE's pair store: a column (i32) and a weight (a real)
+  per pair of unknowns within the Laplacian radius, room for ``reserve x`` the ideal
+  lattice's count around every fluid and wall particle, and a count and a start per particle;
 * per grid cell: the cell counts and starts (i32);
 * the two-level preconditioner: its band (a real per entry), a cell map and a work vector;
   the band holds ``n_coarse (bw + 1)`` entries (:mod:`taichi_mps.linalg.twolevel`), with the
@@ -62,9 +64,19 @@ def real_bytes(precision: str) -> int:
     return 8 if precision == "f64" else 4
 
 
-def list_bytes(entries: int, pair_weights: bool, precision: str) -> int:
-    """The neighbour list and the PPE's stored weights of ``entries`` entries."""
-    return entries * (4 + (real_bytes(precision) if pair_weights else 0))
+def list_bytes(entries: int) -> int:
+    """The neighbour list of ``entries`` entries."""
+    return 4 * entries
+
+
+def pair_entries(unknowns: int, dim: int, l0: float, re_lap: float) -> int:
+    """The PPE pair store's first room for ``unknowns`` fluid and wall particles."""
+    return list_entries(unknowns, dim, l0, re_lap)
+
+
+def pair_bytes(entries: int, precision: str) -> int:
+    """The PPE pair store of ``entries`` entries (a column and a weight each)."""
+    return entries * (4 + real_bytes(precision))
 
 
 def band_bytes(entries: int, capacity: int, cells: int, precision: str) -> int:
@@ -84,26 +96,30 @@ def band_estimate(n: int, dim: int, params, grid_shape) -> int:
 
 
 def estimate_bytes(n: int, dim: int, params, precision: str, grid_shape, preconditioner: str,
-                   loads: bool = False) -> int:
+                   loads: bool = False, unknowns: int = None) -> int:
     """Bytes a run of ``n`` particles on a grid of ``grid_shape`` cells needs: fields (the
     two-level band as the flow will need it) and host copies, with a 15% margin
-    (``preconditioner``: the one the run resolves; ``loads``: it books loads)."""
+    (``preconditioner``: the one the run resolves; ``loads``: it books loads; ``unknowns``:
+    its fluid and wall particles, default ``n``)."""
     cells = math.prod(grid_shape)
-    fields = field_bytes(n, dim, params, precision, cells, preconditioner, loads)
+    fields = field_bytes(n, dim, params, precision, cells, preconditioner, loads, unknowns)
     if preconditioner == "twolevel":
         fields += (band_estimate(n, dim, params, grid_shape) - initial_band(n)) * real_bytes(precision)
     return int(MARGIN * (fields + n * HOST_REALS_PER_PARTICLE[dim] * 8 + RUNTIME_BYTES))
 
 
 def field_bytes(n: int, dim: int, params, precision: str, cells: int, preconditioner: str,
-                loads: bool = False) -> int:
-    """Bytes of the Taichi fields a simulation of ``n`` particles allocates at its start."""
+                loads: bool = False, unknowns: int = None) -> int:
+    """Bytes of the Taichi fields a simulation of ``n`` particles (``unknowns`` of them fluid
+    and wall, default all) allocates at its start."""
     r = real_bytes(precision)
     fields = n * (REALS_PER_PARTICLE[dim] * r + PER_PARTICLE_INTS)
     if loads:
         fields += n * (2 * dim + dim * dim) * r
-    fields += list_bytes(list_entries(n, dim, params.l0, params.re_max + params.skin), params.pair_weights,
-                         precision)
+    fields += list_bytes(list_entries(n, dim, params.l0, params.re_max + params.skin))
+    if params.pair_weights:
+        fields += pair_bytes(pair_entries(n if unknowns is None else unknowns, dim, params.l0, params.re_lap),
+                             precision) + 8 * n
     if params.re_inner:   # the list's inner section (Simulation)
         fields += 4 * list_entries(n, dim, params.l0, params.re_inner + params.skin) + 8 * n
     fields += GRID_BYTES_PER_CELL * cells

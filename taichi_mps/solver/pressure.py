@@ -35,6 +35,7 @@ from .. import backend
 from ..mps import operators
 from ..state import FLUID, M_ALL, M_SOLVE, WALL
 from ..mps.weights import weight
+from ..search.scan import BLOCK, exclusive_scan
 
 # reach sweeps per launch in the anchoring: ordinary flows reach the fixed point in 2-3 sweeps,
 # so one launch and one read a step instead of one of each per sweep
@@ -49,13 +50,15 @@ class PressureSystem(backend.FieldOwner):
     ``apply(x, i)`` (``(A x)_i``), and with stored pair weights (``has_entries``) the
     entries ``pair_entries(i)``, ``entry_col(k)``, ``entry_coupling(k)``."""
 
-    def __init__(self, state, grid, nb, p, store_weights=True):
+    def __init__(self, state, grid, nb, p, store_weights=True, max_pairs=0):
         """``p`` is a :class:`SolverParams`; ``nb`` the neighbour structure the operators
         use (the per-step list, or the grid itself); ``grid`` orders the anchoring sweeps.
 
-        With ``store_weights`` the Laplacian weight of every (unknown, unknown) pair is
-        kept per list entry, so each CG matvec is a gather-multiply; without, the weights
-        are recomputed from positions at every matvec (less memory: 3D at scale)."""
+        With ``store_weights`` the Laplacian weight of every (unknown, unknown) pair within
+        the Laplacian radius is kept, with its column, in a compact row-wise store of room
+        ``max_pairs`` (filled by :meth:`mark_rows` each step), so each CG matvec is a
+        gather-multiply over contiguous entries; without, the weights are recomputed from
+        positions at every matvec (less memory: 3D at scale)."""
         self.state = state
         self.grid = grid
         self.nb = nb
@@ -102,18 +105,30 @@ class PressureSystem(backend.FieldOwner):
             fb.dense(ti.i, self.capacity).place(self.p_surface, self.rhs_surface)
         self.changed = ti.field(ti.i32)
         fb.place(self.changed)
+        self.max_pairs = int(max(max_pairs, 1)) if self.store_weights else 0
         if self.store_weights:
+            # row i's entries are [pstart[i], pstart[i+1]): column pcol, weight w_pair
+            self.pcol = ti.field(ti.i32)
             self.w_pair = ti.field(float)
-            fb.dense(ti.i, nb.max_entries).place(self.w_pair)
+            fb.dense(ti.i, self.max_pairs).place(self.pcol, self.w_pair)
             self.n_pair = ti.field(ti.i32)
             fb.dense(ti.i, self.capacity).place(self.n_pair)
+            self.pstart = ti.field(ti.i32)
+            fb.dense(ti.i, self.capacity + 1).place(self.pstart)
+            self.block_sum = ti.field(ti.i32)
+            fb.dense(ti.i, (self.capacity + BLOCK) // BLOCK + 1).place(self.block_sum)
         self._close_fields()
 
     # ---- free surface and diagonal -------------------------------------------------------
-    @ti.kernel
-    def mark_rows(self, dt: float):
+    def mark_rows(self, dt: float) -> int:
         """Free surface (n*_i < beta n0; with ``surface_cone`` only where the scan cone of
-        Marrone et al. 2010 is empty) and the operator diagonal."""
+        Marrone et al. 2010 is empty), the operator diagonal and, with stored weights, the
+        pair store.  Returns the pair entries the rows need: more than ``max_pairs`` and
+        the store is not filled (the owner makes a larger one and marks again)."""
+        return int(self._mark_rows(dt))
+
+    @ti.kernel
+    def _mark_rows(self, dt: float) -> ti.i32:
         for i in range(self.capacity):
             k = self.state.kind[i]
             act = 0
@@ -145,13 +160,27 @@ class PressureSystem(backend.FieldOwner):
                                 ti.static(self.force_corrected), self.guard, self.force_support)
                             ps = ti.min(ps, ti.max(0.0, -g.dot(nrm)) * self.half_l0)
                 self.p_surface[i] = ps
+        if ti.static(self.store_weights):
+            # each row's unknown neighbours within re_lap, then their offsets in the store
+            for i in range(self.capacity):
+                m = 0
+                if self.active[i]:
+                    acc = ti.Struct(m=0)
+                    self.nb.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
+                                               ti.static(self._count_body()), acc)
+                    m = acc.m
+                self.n_pair[i] = m
+            exclusive_scan(self.n_pair, self.pstart, self.block_sum, self.capacity, self.serial_cheap)
         for i in range(self.capacity):
             dg = 0.0
             touch = 0
             if self.active[i]:
-                acc = ti.Struct(s=0.0, touch=0, ds=0.0)
+                acc = ti.Struct(s=0.0, touch=0, ds=0.0, k=0, fits=0)
                 if ti.static(self.store_weights):
-                    self._store_pair_weights(i, acc)
+                    acc.k = self.pstart[i]
+                    acc.fits = self.pstart[self.capacity] <= self.max_pairs
+                    self.nb.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
+                                               ti.static(self._diag_body(store=True)), acc)
                 else:
                     self.nb.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
                                                ti.static(self._diag_body()), acc)
@@ -168,35 +197,10 @@ class PressureSystem(backend.FieldOwner):
             self.diag[i] = dg
             # the seed of anchor(): rows touching a Dirichlet row reach one
             self.label[i] = touch
-
-    @ti.func
-    def _store_pair_weights(self, i, acc: ti.template()):
-        # One pass over the row's fluid and wall entries (the same sums as _diag_body).
-        # The matvec's entries -- unknown neighbours within the Laplacian radius; Dirichlet
-        # ones sit on the diagonal alone -- are moved to the front of the row by swapping,
-        # with their weights alongside: the list's skin and the Dirichlet neighbours stay
-        # behind and cost the CG nothing.  Every entry is still visited once, in order.
-        k0, k1 = self.nb.solve_entries(i)
-        m = k0
-        xi = self.state.x[i]
-        for k in range(k0, k1):
-            j = self.nb.nbr[k]
-            rij = self.state.x[j] - xi
-            r2 = rij.dot(rij)
-            # (a particle removed since the list was built keeps its entry: skip it)
-            if (M_SOLVE >> self.state.kind[j]) & 1 and r2 < self.re_lap * self.re_lap and r2 > 0.0:
-                w = weight(ti.sqrt(r2), self.re_lap)
-                acc.s += w
-                if self.active[j]:
-                    self.nb.nbr[k] = self.nb.nbr[m]
-                    self.nb.nbr[m] = j
-                    self.w_pair[m] = w
-                    m += 1
-                else:
-                    acc.touch = 1
-                    if ti.static(self.surface_head):
-                        acc.ds += w * self.p_surface[j]
-        self.n_pair[i] = m - k0
+        need = 0
+        if ti.static(self.store_weights):
+            need = self.pstart[self.capacity]
+        return need
 
     # ---- the entries, for preconditioners (with stored pair weights) ---------------------
     # Row i's off-diagonal entries are k in pair_entries(i): column entry_col(k) and
@@ -204,20 +208,21 @@ class PressureSystem(backend.FieldOwner):
     @ti.func
     def pair_entries(self, i):
         """(first, end) of row i's matvec entries."""
-        k0, _ = self.nb.solve_entries(i)
-        return k0, k0 + self.n_pair[i]
+        return self.pstart[i], self.pstart[i + 1]
 
     @ti.func
     def entry_col(self, k):
         """The column j of entry k."""
-        return self.nb.nbr[k]
+        return self.pcol[k]
 
     @ti.func
     def entry_coupling(self, k):
         """-A_ij of entry k: c w_ij (the Laplacian coefficient times the pair weight)."""
         return self.lap_coef * self.w_pair[k]
 
-    def _diag_body(self):
+    def _diag_body(self, store=False):
+        # with ``store``: the unknown neighbours' columns and weights go to the pair store in
+        # visiting order, when it has room for every row's (acc.fits)
         re = self.re_lap
 
         @ti.func
@@ -228,6 +233,18 @@ class PressureSystem(backend.FieldOwner):
                 acc.touch = 1
                 if ti.static(self.surface_head):
                     acc.ds += w * self.p_surface[j]
+            elif ti.static(store):
+                if acc.fits:
+                    self.pcol[acc.k] = j
+                    self.w_pair[acc.k] = w
+                acc.k += 1
+        return body
+
+    def _count_body(self):
+        @ti.func
+        def body(i, j, rij, r, acc: ti.template()):
+            if self.active[j]:
+                acc.m += 1
         return body
 
     # ---- clusters without a Dirichlet row ------------------------------------------------
@@ -241,8 +258,15 @@ class PressureSystem(backend.FieldOwner):
             i = self.grid.sorted_ids[n - 1 - s if reverse else s]
             if self.active[i] and self.label[i] == 0:
                 acc = ti.Struct(s=0)
-                self.nb.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
-                                           ti.static(self._reach_body()), acc)
+                if ti.static(self.store_weights):
+                    # the store holds exactly the unknown neighbours within re_lap
+                    k0, k1 = self.pair_entries(i)
+                    for k in range(k0, k1):
+                        if self.label[self.pcol[k]] == 1:
+                            acc.s = 1
+                else:
+                    self.nb.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
+                                               ti.static(self._reach_body()), acc)
                 if acc.s > 0:
                     self.label[i] = 1
                     self.changed[None] = 1
@@ -280,8 +304,15 @@ class PressureSystem(backend.FieldOwner):
             i = self.grid.sorted_ids[n - 1 - s if reverse else s]
             if self.active[i] and self.label[i] < 0:
                 acc = ti.Struct(s=self.label[i])
-                self.nb.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
-                                           ti.static(self._label_body()), acc)
+                if ti.static(self.store_weights):
+                    k0, k1 = self.pair_entries(i)
+                    for k in range(k0, k1):
+                        lj = self.label[self.pcol[k]]
+                        if lj < 0:
+                            acc.s = ti.min(acc.s, lj)
+                else:
+                    self.nb.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
+                                               ti.static(self._label_body()), acc)
                 if acc.s < self.label[i]:
                     self.label[i] = acc.s
                     self.changed[None] = 1
@@ -375,7 +406,7 @@ class PressureSystem(backend.FieldOwner):
         if ti.static(self.store_weights):
             k0, k1 = self.pair_entries(i)
             for k in range(k0, k1):
-                s += self.w_pair[k] * x[self.nb.nbr[k]]
+                s += self.w_pair[k] * x[self.pcol[k]]
         else:
             acc = ti.Struct(s=0.0)
             self.nb.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,

@@ -160,15 +160,18 @@ class Simulation:
         # Particles outside the domain at start are removed now, not in the middle of a step.
         self.removed += self.rebuild_neighbours()
 
-    def _make_workers(self, entries: int, inner_entries: int = 0):
+    def _make_workers(self, entries: int, inner_entries: int = 0, pairs: int = 0):
         """The neighbour list (``entries``, and ``inner_entries`` in its inner section) and
-        everything that reads it (rebuilt whole when the list grows)."""
+        everything that reads it, the PPE's pair store with room for ``pairs`` (0: as many
+        as before, or the first guess) (rebuilt whole when the list or the store grows)."""
         p = self.params
         if self.workers is not None:
+            pairs = max(pairs, self.workers.ppe.max_pairs)
             self.workers.release()
+        pairs = pairs or memory.pair_entries(self._unknowns, self.dim, p.l0, p.re_lap)
         nlist = NeighbourList(self.state, self.grid, self.radius, entries, self.inner_radius,
                               self.inner_radius + self.skin, inner_entries)
-        ppe = PressureSystem(self.state, self.grid, nlist, p, store_weights=p.pair_weights)
+        ppe = PressureSystem(self.state, self.grid, nlist, p, store_weights=p.pair_weights, max_pairs=pairs)
         self.workers = Workers(nlist=nlist, ppe=ppe, kernels=StepKernels(self.state, nlist, p, self.reaction,
                                                                                  frame=self.frame),
                                shifting=Shifting(self.state, nlist, ppe.surface, p) if p.shifting else None,
@@ -257,13 +260,28 @@ class Simulation:
 
             grow = max(nl.max_entries, int(need * 1.25) + 64)
             grow_inner = max(nl.max_inner, int(inner * 1.25) + 64) if nl.max_inner else 0
-            memory.check_growth("neighbour list", memory.list_bytes(grow - nl.max_entries,
-                                                                     self.params.pair_weights, self.precision)
+            memory.check_growth("neighbour list", memory.list_bytes(grow - nl.max_entries)
                                 + 4 * (grow_inner - nl.max_inner))
             warnings.warn(f"neighbour list grown from {nl.max_entries} + {nl.max_inner} to {grow} + "
                           f"{grow_inner} entries (particles crowded beyond the reserve); kernels recompile once")
             self._make_workers(grow, grow_inner)
             self.nlist.build()
+
+    def _grow_pairs(self, need: int, dt: float):
+        """A PPE pair store for ``need`` entries and more (a crowd denser than the reserve):
+        new workers over the same list, the rows marked again; returns the new workers."""
+        import warnings
+
+        old = self.ppe.max_pairs
+        grow = int(need * 1.25) + 64
+        memory.check_growth("PPE pair store", memory.pair_bytes(grow - old, self.precision))
+        warnings.warn(f"PPE pair store grown from {old} to {grow} entries (particles crowded beyond "
+                      f"the reserve); kernels recompile once")
+        nl = self.nlist
+        self._make_workers(nl.max_entries, nl.max_inner, grow)
+        self.nlist.build()
+        self.ppe.mark_rows(dt)
+        return self.workers
 
     # ---- time step -----------------------------------------------------------------------
     def choose_dt(self) -> float:
@@ -347,7 +365,9 @@ class Simulation:
         w = self.workers
         mark("grid")
         w.kernels.number_density()
-        w.ppe.mark_rows(dt)
+        need = w.ppe.mark_rows(dt)
+        if need > w.ppe.max_pairs:
+            w = self._grow_pairs(need, dt)
         pinned = w.ppe.anchor()
         mark("density_surface")
         w.ppe.source(dt, p.source, p.source_gradient == "corrected", p.gamma)
