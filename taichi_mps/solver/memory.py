@@ -11,7 +11,7 @@ neighbour-list and coarse-band capacities from here), field by field:
   lattice's count; its inner section (the smaller radii plus the skin) an index per entry,
   with the same reserve, and a count and a start per particle;
 * with ``numerics.pair_weights``, the PPE's pair store: a column (i32) and a weight (a real)
-  per pair of unknowns within the Laplacian radius, room for ``reserve x`` the ideal
+  per pair of unknowns within the Laplacian radius, room for ``PAIR_RESERVE x`` the ideal
   lattice's count around every fluid and wall particle, and a count and a start per particle;
 * per grid cell: the cell counts and starts (i32);
 * the two-level preconditioner: its band (a real per entry), a cell map and a work vector;
@@ -39,6 +39,7 @@ PER_PARTICLE_INTS = 40
 GRID_BYTES_PER_CELL = 12
 # neighbour-list room over the ideal lattice's count (denser in 2D, where it is cheap)
 LIST_RESERVE = {2: 2.0, 3: 1.5}
+PAIR_RESERVE = 1.25
 # host arrays per particle: the built x, v, kind and a snapshot's x, v, p, n, kind (f64)
 HOST_REALS_PER_PARTICLE = {2: 16, 3: 20}
 RUNTIME_BYTES = 64 * 2**20
@@ -70,8 +71,10 @@ def list_bytes(entries: int) -> int:
 
 
 def pair_entries(unknowns: int, dim: int, l0: float, re_lap: float) -> int:
-    """The PPE pair store's first room for ``unknowns`` fluid and wall particles."""
-    return list_entries(unknowns, dim, l0, re_lap)
+    """The PPE pair store's first room for ``unknowns`` fluid and wall particles: 1.25x the
+    ideal lattice's count each (wall rows hold half a neighbourhood and surface rows none:
+    shipped dam breaks and a sloshing tank measured 0.46-0.78 of the count; grown on demand)."""
+    return int(PAIR_RESERVE * unknowns * lattice_constants(dim, l0, re_lap).count) + 64
 
 
 def pair_bytes(entries: int, precision: str) -> int:
