@@ -174,8 +174,9 @@ def test_inner_section_serves_the_smaller_radii_exactly(dim, f64):
             col.collect(r, mask)
             assert col.lists() == brute(x, kind, r, mask), (r, mask)
     # the inner section holds exactly the pairs within its reach
-    ist, nbr = nl.istart.to_numpy(), nl.nbr.to_numpy()
-    rows = [sorted(nbr[nl.max_entries + ist[i]: nl.max_entries + ist[i + 1]].tolist()) for i in range(n)]
+    ic, nbr = nl.icount.to_numpy(), nl.nbr.to_numpy()
+    base = nl.capacity * nl.width
+    rows = [sorted(nbr[base + i * nl.iwidth: base + i * nl.iwidth + ic[i]].tolist()) for i in range(n)]
     assert rows == brute(x, kind, inner, M_ALL)
 
 

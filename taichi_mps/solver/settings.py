@@ -98,7 +98,7 @@ class Numerics:
     ssor_omega: float = spec(1.7, kind=float, lo=0.0, lo_open=True, hi=2.0, hi_open=True, group="linear solver",
                              doc="SSOR relaxation factor")
     pair_weights: bool = spec(True, kind=bool, group="linear solver",
-                              doc="store PPE weights per pair: ~5x faster CG in 3D, ~2.4 KB/particle")
+                              doc="keep the PPE matrix (each unknown pair's column and weight): a faster CG for more memory")
     skin: float = spec(0.3, kind=float, lo=0.0, hi=2.0, param="skin_ratio", group="linear solver",
                        doc="Verlet skin of the neighbour list in l0 (0: rebuilt twice every step)")
     # particle shifting
