@@ -215,6 +215,18 @@ def serial_cheap_loops() -> bool:
     return current()["device_arch"] in ("x64", "arm64")
 
 
+# particles below which every loop runs serially on the CPU: the whole step was faster serial
+# at 584 to 6,792 particles and slower at 23,552 and 28,136 (BENCHMARKS.md entry 21)
+SERIAL_BELOW = 10000
+
+
+def serial_loops(n: int) -> bool:
+    """Whether every loop over ``n`` particles runs serially: on the CPU backend below
+    ``SERIAL_BELOW`` particles, where dispatching a parallel task to the thread pool costs
+    more than the neighbour work it shares."""
+    return serial_cheap_loops() and n < SERIAL_BELOW
+
+
 def np_real():
     """The numpy dtype matching the chosen precision."""
     return np.float64 if current()["precision"] == "f64" else np.float32

@@ -35,6 +35,7 @@ class NeighbourGrid(backend.FieldOwner):
         self.state = state
         self.dim = state.dim
         self.capacity = state.capacity
+        self.serial_small = backend.serial_loops(state.capacity)
         ncell = self._cells_for(lo, hi, cell_size)
         total = int(np.prod(ncell))
         self.max_cells = int(max(total, max_cells or 0))
@@ -131,8 +132,10 @@ class NeighbourGrid(backend.FieldOwner):
         # count per cell, scan, scatter, sort within cells: one launch (the loops run in
         # order, each a barrier for the next)
         self.removed_now[None] = 0
+        ti.loop_config(serialize=self.serial_small)
         for c in range(self.ncell_total[None]):
             self.cell_count[c] = 0
+        ti.loop_config(serialize=self.serial_small)
         for i in range(self.capacity):
             cell = -1
             if self.state.kind[i] != REMOVED:
@@ -144,10 +147,12 @@ class NeighbourGrid(backend.FieldOwner):
                     self.state.kind[i] = REMOVED
                     ti.atomic_add(self.removed_now[None], 1)
             self.cell_of[i] = cell
-        exclusive_scan(self.cell_count, self.cell_start, self.block_sum, self.ncell_total[None])
+        exclusive_scan(self.cell_count, self.cell_start, self.block_sum, self.ncell_total[None], self.serial_small)
+        ti.loop_config(serialize=self.serial_small)
         for c in range(self.ncell_total[None]):
             self.cell_count[c] = 0  # reused as the scatter cursor
         self.removed_total[None] += self.removed_now[None]
+        ti.loop_config(serialize=self.serial_small)
         for i in range(self.capacity):
             c = self.cell_of[i]
             if c >= 0:
@@ -155,6 +160,7 @@ class NeighbourGrid(backend.FieldOwner):
                 self.sorted_ids[self.cell_start[c] + slot] = i
         # The scatter order depends on the thread schedule; sorting ids within each cell
         # makes every neighbour sum run in a fixed order.
+        ti.loop_config(serialize=self.serial_small)
         for c in range(self.ncell_total[None]):
             a = self.cell_start[c]
             b = self.cell_start[c + 1]

@@ -42,6 +42,7 @@ class NeighbourList(backend.FieldOwner):
         self.dim = state.dim
         self.capacity = state.capacity
         self.serial_cheap = backend.serial_cheap_loops()
+        self.serial_small = backend.serial_loops(state.capacity)
         self.radius = float(radius)
         self.max_entries = int(max_entries)
         self.inner_radius = float(inner_radius)
@@ -94,6 +95,7 @@ class NeighbourList(backend.FieldOwner):
         self.widest[None] = 0
         if ti.static(self.max_inner):
             self.iwidest[None] = 0
+        ti.loop_config(serialize=self.serial_small)
         for i in range(self.capacity):
             self.x_ref[i] = self.state.x[i]
             acc = ti.Struct(n=0, m=0)

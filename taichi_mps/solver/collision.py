@@ -59,6 +59,7 @@ class DynamicCollision(backend.FieldOwner):
         self.state, self.nb = state, nb
         self.dim, self.capacity = state.dim, state.capacity
         self.serial_cheap = backend.serial_cheap_loops()
+        self.serial_small = backend.serial_loops(state.capacity)
         self.l0 = p.l0
         self.e = p.restitution
         self.eta2 = (ETA_RATIO * p.l0) ** 2
@@ -89,6 +90,7 @@ class DynamicCollision(backend.FieldOwner):
 
     @ti.func
     def _compute(self):
+        ti.loop_config(serialize=self.serial_small)
         for i in range(self.capacity):
             du = ti.Vector.zero(float, self.dim)
             if self.state.kind[i] == FLUID:

@@ -63,6 +63,7 @@ class PressureSystem(backend.FieldOwner):
         self.grid = grid
         self.nb = nb
         self.serial_cheap = backend.serial_cheap_loops()
+        self.serial_small = backend.serial_loops(state.capacity)
         self.store_weights = bool(store_weights) and hasattr(nb, "nbr")
         self.has_entries = self.store_weights
         self.dim = state.dim
@@ -110,7 +111,9 @@ class PressureSystem(backend.FieldOwner):
             # row i's entries are [pstart[i], pstart[i+1]): column pcol, weight w_pair
             self.pcol = ti.field(ti.i32)
             self.w_pair = ti.field(float)
-            fb.dense(ti.i, self.max_pairs).place(self.pcol, self.w_pair)
+            # two arrays, not one of (i32, real) pairs: a pair would be padded to 16 bytes
+            fb.dense(ti.i, self.max_pairs).place(self.pcol)
+            fb.dense(ti.i, self.max_pairs).place(self.w_pair)
             self.n_pair = ti.field(ti.i32)
             fb.dense(ti.i, self.capacity).place(self.n_pair)
             self.pstart = ti.field(ti.i32)
@@ -129,6 +132,7 @@ class PressureSystem(backend.FieldOwner):
 
     @ti.kernel
     def _mark_rows(self, dt: float) -> ti.i32:
+        ti.loop_config(serialize=self.serial_small)
         for i in range(self.capacity):
             k = self.state.kind[i]
             act = 0
@@ -162,6 +166,7 @@ class PressureSystem(backend.FieldOwner):
                 self.p_surface[i] = ps
         if ti.static(self.store_weights):
             # each row's unknown neighbours within re_lap, then their offsets in the store
+            ti.loop_config(serialize=self.serial_small)
             for i in range(self.capacity):
                 m = 0
                 if self.active[i]:
@@ -171,6 +176,7 @@ class PressureSystem(backend.FieldOwner):
                     m = acc.m
                 self.n_pair[i] = m
             exclusive_scan(self.n_pair, self.pstart, self.block_sum, self.capacity, self.serial_cheap)
+        ti.loop_config(serialize=self.serial_small)
         for i in range(self.capacity):
             dg = 0.0
             touch = 0
@@ -254,6 +260,7 @@ class PressureSystem(backend.FieldOwner):
         # point (every row connected to a Dirichlet row) does not depend on the order.
         self.changed[None] = 0
         n = self.grid.cell_start[self.grid.ncell_total[None]]
+        ti.loop_config(serialize=self.serial_small)
         for s in range(n):
             i = self.grid.sorted_ids[n - 1 - s if reverse else s]
             if self.active[i] and self.label[i] == 0:
@@ -283,6 +290,7 @@ class PressureSystem(backend.FieldOwner):
             count = 0
             # Unreached rows start at -(i+1); min-label propagation leaves every row of an
             # unanchored cluster at -(largest id in it + 1): a unique representative.
+            ti.loop_config(serialize=self.serial_small)
             for i in range(self.capacity):
                 if self.active[i] and self.label[i] == 0:
                     self.label[i] = -(i + 1)
@@ -300,6 +308,7 @@ class PressureSystem(backend.FieldOwner):
     def _spread_labels(self, reverse: ti.i32):
         self.changed[None] = 0
         n = self.grid.cell_start[self.grid.ncell_total[None]]
+        ti.loop_config(serialize=self.serial_small)
         for s in range(n):
             i = self.grid.sorted_ids[n - 1 - s if reverse else s]
             if self.active[i] and self.label[i] < 0:
@@ -327,6 +336,7 @@ class PressureSystem(backend.FieldOwner):
     @ti.kernel
     def _pin(self) -> ti.i32:
         pinned = 0
+        ti.loop_config(serialize=self.serial_small)
         for i in range(self.capacity):
             if self.active[i] and self.label[i] == -(i + 1):
                 # the cluster's representative becomes a Dirichlet row; its neighbours
@@ -363,6 +373,7 @@ class PressureSystem(backend.FieldOwner):
     @ti.kernel
     def source(self, dt: float, mode: ti.template(), corrected: ti.template(), gamma: float):
         """rhs_i = -b_i for active rows (A p = -lap p).  See the module docstring for b."""
+        ti.loop_config(serialize=self.serial_small)
         for i in range(self.capacity):
             b = 0.0
             if self.active[i]:

@@ -42,6 +42,7 @@ class Shifting(backend.FieldOwner):
         self.state, self.nb, self.surface = state, nb, surface
         self.dim, self.capacity = state.dim, state.capacity
         self.serial_cheap = backend.serial_cheap_loops()
+        self.serial_small = backend.serial_loops(state.capacity)
         self.re = p.re_nd
         self.n0 = p.n0_nd
         self.l0 = p.l0
@@ -84,6 +85,7 @@ class Shifting(backend.FieldOwner):
     @ti.func
     def _compute(self, dt):
         d = ti.static(self.dim)
+        ti.loop_config(serialize=self.serial_small)
         for i in range(self.capacity):
             dr = ti.Vector.zero(float, d)
             du = ti.Vector.zero(float, d)

@@ -40,6 +40,7 @@ class StepKernels(backend.FieldOwner):
         self.has_frame = frame is not None
         self.reaction = reaction
         self.serial_cheap = backend.serial_cheap_loops()
+        self.serial_small = backend.serial_loops(state.capacity)
         self.clamp = p.clamp_negative
         self.track = reaction is not None
         self.nb = nb
@@ -87,6 +88,7 @@ class StepKernels(backend.FieldOwner):
     def explicit(self, dt: float):
         """u* = u + dt (nu lap u + g); r* = r + dt u*  (viscosity over every kind: no-slip); in a
         moving frame g is the frame's body force (:mod:`.frame`)."""
+        ti.loop_config(serialize=self.serial_small)
         for i in range(self.capacity):
             if self.state.kind[i] == FLUID:
                 a = ti.Vector(self.gravity)
@@ -98,6 +100,7 @@ class StepKernels(backend.FieldOwner):
                 self.acc[i] = a
         if ti.static(self.track and self.nu > 0.0):
             # the reaction of the viscous pair terms: m nu 2d/(lambda n0) (u_i - u_j) w_ij dt
+            ti.loop_config(serialize=self.serial_small)
             for j in range(self.capacity):
                 if self.reaction.is_solid(j):
                     lap = operators.laplacian(self.nb, j, self.state.v, self.re_lap, self.n0_lap, self.lam_lap,
@@ -125,6 +128,7 @@ class StepKernels(backend.FieldOwner):
 
     @ti.func
     def _pair_collision(self):
+        ti.loop_config(serialize=self.serial_small)
         for i in range(self.capacity):
             dv = ti.Vector.zero(float, self.dim)
             if self.state.kind[i] == FLUID:
@@ -149,6 +153,7 @@ class StepKernels(backend.FieldOwner):
 
     @ti.func
     def _collision_reaction(self):
+        ti.loop_config(serialize=self.serial_small)
         for j in range(self.capacity):
             if self.reaction.is_solid(j):
                 acc = ti.Struct(J=ti.Vector.zero(float, self.dim))
@@ -180,6 +185,7 @@ class StepKernels(backend.FieldOwner):
     @ti.kernel
     def number_density(self):
         """n*_i (eq. (4)) over every kind present; dummies only need it as neighbours."""
+        ti.loop_config(serialize=self.serial_small)
         for i in range(self.capacity):
             k = self.state.kind[i]
             nd = 0.0
@@ -222,6 +228,7 @@ class StepKernels(backend.FieldOwner):
     def _pressure_acceleration(self):
         """acc = -grad p / rho over the fluid (with what the reaction's booking needs)."""
         if ti.static(self.symmetric_force):
+            ti.loop_config(serialize=self.serial_small)
             for i in range(self.capacity):
                 ph = 0.0
                 k = self.state.kind[i]
@@ -229,6 +236,7 @@ class StepKernels(backend.FieldOwner):
                     ph = operators.neighbourhood_min(self.nb, i, self.state.p, self.re_grad, M_SOLVE)
                 self.p_hat[i] = ph
         if ti.static(self.adjoint_force):
+            ti.loop_config(serialize=self.serial_small)
             for i in range(self.capacity):
                 k = self.state.kind[i]
                 m = ti.Matrix.zero(float, self.dim, self.dim)
@@ -236,6 +244,7 @@ class StepKernels(backend.FieldOwner):
                     m = operators.divergence_matrix(self.nb, i, self.re_grad, self.n0_grad, M_SOLVE,
                                                     self.adjoint_corrected, self.guard)
                 self.minv[i] = m
+        ti.loop_config(serialize=self.serial_small)
         for i in range(self.capacity):
             a = ti.Vector.zero(float, self.dim)
             if self.state.kind[i] == FLUID:
@@ -260,6 +269,7 @@ class StepKernels(backend.FieldOwner):
     @ti.func
     def _book_pressure(self, scale):
         """reaction.step_j += scale sum_i (what fluid i's gradient takes from wall particle j)."""
+        ti.loop_config(serialize=self.serial_small)
         for j in range(self.capacity):
             if self.state.kind[j] == WALL:
                 acc = ti.Struct(g=ti.Vector.zero(float, self.dim))
