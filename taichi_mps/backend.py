@@ -211,7 +211,7 @@ def serial_cheap_loops() -> bool:
     """Whether loops with a few operations per particle run serially: on the CPU backend, where
     dispatching a parallel task costs ~20-35 us (an empty parallel loop over 600 entries 66 us
     against 33 us serial, BENCHMARKS.md entry 18) -- more than such a loop's work below ~10^5
-    particles.  Loops over neighbours stay parallel everywhere."""
+    particles.  Loops over neighbours are serial only below SERIAL_BELOW (:func:`serial_loops`)."""
     return current()["device_arch"] in ("x64", "arm64")
 
 

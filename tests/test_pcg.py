@@ -410,3 +410,27 @@ def test_pair_store_grows_when_short(f64, monkeypatch):
     a, b = ref.to_numpy(), sim.to_numpy()
     for key in ("x", "v", "p"):
         assert np.array_equal(a[key], b[key]), key
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_serial_and_parallel_loops_give_the_same_steps(dim, f64, monkeypatch):
+    """Below backend.SERIAL_BELOW particles every loop runs serially on the CPU; the parallel
+    loops the larger systems (and the GPU) run give the same states bit for bit."""
+    from taichi_mps import backend
+
+    case = tank_2d(l0=0.05) if dim == 2 else tank_3d(l0=0.06, width=0.24, depth=0.24)
+    x, kind, p, lo, hi = case
+    rng = np.random.default_rng(2)
+    x = x.copy()
+    x[kind == FLUID] += rng.uniform(-0.05, 0.05, (int((kind == FLUID).sum()), dim)) * p.l0
+    states = []
+    for below in (10**9, 0):
+        monkeypatch.setattr(backend, "SERIAL_BELOW", below)
+        sim = Simulation(x, kind, p, lo, hi)
+        assert sim.ppe.serial_small == (below > 0) and sim.nlist.serial_small == (below > 0)
+        for _ in range(5):
+            sim.step(1e-3)
+        states.append(sim.to_numpy())
+        sim.release()
+    for key in ("x", "v", "p", "n"):
+        assert np.array_equal(states[0][key], states[1][key]), key
