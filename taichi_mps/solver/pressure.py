@@ -255,6 +255,17 @@ class PressureSystem(backend.FieldOwner):
 
     # ---- clusters without a Dirichlet row ------------------------------------------------
     @ti.func
+    def _for_each_unknown(self, i, body: ti.template(), acc: ti.template()):
+        # the neighbours within re_lap that are unknowns (the bodies test active[j]): with
+        # stored weights the store holds exactly those, without distances to test
+        if ti.static(self.store_weights):
+            k0, k1 = self.pair_entries(i)
+            for k in range(k0, k1):
+                body(i, self.pcol[k], ti.Vector.zero(float, self.dim), 0.0, acc)
+        else:
+            self.nb.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE, body, acc)
+
+    @ti.func
     def _reach_sweep(self, reverse: ti.template()):
         # In-place sweeps in cell order: reach travels far within one sweep; the fixed
         # point (every row connected to a Dirichlet row) does not depend on the order.
@@ -265,15 +276,7 @@ class PressureSystem(backend.FieldOwner):
             i = self.grid.sorted_ids[n - 1 - s if reverse else s]
             if self.active[i] and self.label[i] == 0:
                 acc = ti.Struct(s=0)
-                if ti.static(self.store_weights):
-                    # the store holds exactly the unknown neighbours within re_lap
-                    k0, k1 = self.pair_entries(i)
-                    for k in range(k0, k1):
-                        if self.label[self.pcol[k]] == 1:
-                            acc.s = 1
-                else:
-                    self.nb.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
-                                               ti.static(self._reach_body()), acc)
+                self._for_each_unknown(i, ti.static(self._reach_body()), acc)
                 if acc.s > 0:
                     self.label[i] = 1
                     self.changed[None] = 1
@@ -313,15 +316,7 @@ class PressureSystem(backend.FieldOwner):
             i = self.grid.sorted_ids[n - 1 - s if reverse else s]
             if self.active[i] and self.label[i] < 0:
                 acc = ti.Struct(s=self.label[i])
-                if ti.static(self.store_weights):
-                    k0, k1 = self.pair_entries(i)
-                    for k in range(k0, k1):
-                        lj = self.label[self.pcol[k]]
-                        if lj < 0:
-                            acc.s = ti.min(acc.s, lj)
-                else:
-                    self.nb.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
-                                               ti.static(self._label_body()), acc)
+                self._for_each_unknown(i, ti.static(self._label_body()), acc)
                 if acc.s < self.label[i]:
                     self.label[i] = acc.s
                     self.changed[None] = 1
