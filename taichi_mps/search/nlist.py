@@ -44,20 +44,20 @@ class NeighbourList(backend.FieldOwner):
         self.serial_cheap = backend.serial_cheap_loops()
         self.serial_small = backend.serial_loops(state.capacity)
         self.radius = float(radius)
-        self.max_entries = int(max_entries)
         self.inner_radius = float(inner_radius)
         self.inner_reach = float(inner_reach)
-        self.max_inner = int(max_inner) if inner_radius > 0.0 else 0
         # fixed-width rows: particle i's entries are [i w, i w + count[i]), so one pass
         # fills them (no count pass and scan before it); the inner section likewise after
-        # the whole list
-        self.width = max(self.max_entries // self.capacity, 1)
-        self.iwidth = max(self.max_inner // self.capacity, 1) if self.max_inner else 0
+        # the whole list.  The room is the rows' (max_entries rounded to whole rows).
+        self.width = max(int(max_entries) // self.capacity, 1)
+        self.iwidth = max(int(max_inner) // self.capacity, 1) if inner_radius > 0.0 and max_inner else 0
+        self.max_entries = self.width * self.capacity
+        self.max_inner = self.iwidth * self.capacity
         fb = self._open_fields()
         self.count = ti.field(ti.i32)
         fb.dense(ti.i, self.capacity).place(self.count)
         self.nbr = ti.field(ti.i32)
-        fb.dense(ti.i, self.capacity * (self.width + self.iwidth)).place(self.nbr)
+        fb.dense(ti.i, self.max_entries + self.max_inner).place(self.nbr)
         self.widest = ti.field(ti.i32)
         fb.place(self.widest)
         if self.max_inner:
@@ -74,7 +74,7 @@ class NeighbourList(backend.FieldOwner):
 
     def _fill_body(self):
         reach2 = self.inner_reach * self.inner_reach if self.max_inner else 0.0
-        inner0 = self.capacity * self.width
+        inner0 = self.max_entries
 
         @ti.func
         def body(i, j, rij, r, acc: ti.template()):
@@ -113,13 +113,8 @@ class NeighbourList(backend.FieldOwner):
         particles: more than ``max_entries`` and the list is not usable), and leaves the
         inner section's in ``inner_needed`` (more than ``max_inner``: likewise)."""
         self._build()
-        need = int(self.widest[None]) * self.capacity
         self.inner_needed = int(self.iwidest[None]) * self.capacity if self.max_inner else 0
-        if need > self.width * self.capacity:
-            need = max(need, self.max_entries + 1)
-        if self.max_inner and self.inner_needed > self.iwidth * self.capacity:
-            self.inner_needed = max(self.inner_needed, self.max_inner + 1)
-        return need
+        return int(self.widest[None]) * self.capacity
 
     @ti.kernel
     def max_move(self) -> float:
@@ -144,7 +139,7 @@ class NeighbourList(backend.FieldOwner):
         k1 = k0 + self.count[i]
         if ti.static(self.max_inner):
             if re <= self.inner_radius:
-                k0 = self.capacity * self.width + i * self.iwidth
+                k0 = self.max_entries + i * self.iwidth
                 k1 = k0 + self.icount[i]
         for k in range(k0, k1):
             j = self.nbr[k]

@@ -99,13 +99,13 @@ def band_estimate(n: int, dim: int, params, grid_shape) -> int:
 
 
 def estimate_bytes(n: int, dim: int, params, precision: str, grid_shape, preconditioner: str,
-                   loads: bool = False, unknowns: int = None) -> int:
+                   loads: bool = False) -> int:
     """Bytes a run of ``n`` particles on a grid of ``grid_shape`` cells needs: fields (the
-    two-level band as the flow will need it) and host copies, with a 15% margin
-    (``preconditioner``: the one the run resolves; ``loads``: it books loads; ``unknowns``:
-    its fluid and wall particles, default ``n``)."""
+    two-level band as the flow will need it; the pair store as if every particle were an
+    unknown) and host copies, with a 15% margin (``preconditioner``: the one the run
+    resolves; ``loads``: it books loads)."""
     cells = math.prod(grid_shape)
-    fields = field_bytes(n, dim, params, precision, cells, preconditioner, loads, unknowns)
+    fields = field_bytes(n, dim, params, precision, cells, preconditioner, loads)
     if preconditioner == "twolevel":
         fields += (band_estimate(n, dim, params, grid_shape) - initial_band(n)) * real_bytes(precision)
     return int(MARGIN * (fields + n * HOST_REALS_PER_PARTICLE[dim] * 8 + RUNTIME_BYTES))

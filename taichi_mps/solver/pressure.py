@@ -185,11 +185,8 @@ class PressureSystem(backend.FieldOwner):
                 if ti.static(self.store_weights):
                     acc.k = self.pstart[i]
                     acc.fits = self.pstart[self.capacity] <= self.max_pairs
-                    self.nb.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
-                                               ti.static(self._diag_body(store=True)), acc)
-                else:
-                    self.nb.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
-                                               ti.static(self._diag_body()), acc)
+                self.nb.for_each_neighbour(i, self.state.x[i], self.re_lap, M_SOLVE,
+                                           ti.static(self._diag_body(store=self.store_weights)), acc)
                 dg = self.lap_coef * acc.s + self.compressibility * self.rho / (dt * dt)
                 touch = acc.touch
                 if ti.static(self.surface_head):
